@@ -1,0 +1,111 @@
+"""Training wrappers: episode limit with truncation, vmap, auto-reset.
+
+All three keep MuJoCo Playground's ``MjxEnv`` interface (they subclass its
+``Wrapper``), so a wrapped env is still a Playground env.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from mujoco_playground._src import wrapper as playground_wrapper
+
+
+class EpisodeWrapper(playground_wrapper.Wrapper):
+  """Ends episodes after ``episode_length`` env steps and repeats actions.
+
+  ``state.done`` is 1 when the episode ended (termination or time limit);
+  ``state.info["truncation"]`` is 1 when it ended by the time limit only, so
+  learners bootstrap through truncation but not through termination.
+  """
+
+  def __init__(self, env, episode_length: int, action_repeat: int = 1):
+    super().__init__(env)
+    if episode_length < 1 or action_repeat < 1:
+      raise ValueError("episode_length and action_repeat must be >= 1")
+    self.episode_length = episode_length
+    self.action_repeat = action_repeat
+
+  def reset(self, rng):
+    state = self.env.reset(rng)
+    info = dict(state.info, steps=jnp.zeros((), jnp.int32),
+                truncation=jnp.zeros(()))
+    return state.replace(info=info, done=jnp.zeros(()))
+
+  def step(self, state, action):
+    def repeat(carry, _):
+      s, total = carry
+      s = self.env.step(s, action)
+      return (s, total + s.reward), None
+
+    if self.action_repeat == 1:
+      inner = self.env.step(state, action)
+      reward = inner.reward
+    else:
+      (inner, reward), _ = jax.lax.scan(
+          repeat, (state, jnp.zeros(())), None, length=self.action_repeat)
+    steps = state.info["steps"] + 1
+    terminated = inner.done.astype(jnp.float32)
+    truncated = jnp.where(steps >= self.episode_length, 1.0 - terminated, 0.0)
+    info = dict(inner.info, steps=steps, truncation=truncated)
+    return inner.replace(reward=reward, done=jnp.maximum(terminated, truncated),
+                         info=info)
+
+
+class VmapWrapper(playground_wrapper.Wrapper):
+  """Steps ``num_envs`` copies in one ``vmap``; ``reset`` takes one key."""
+
+  def __init__(self, env, num_envs: int):
+    super().__init__(env)
+    self.num_envs = num_envs
+
+  def reset(self, rng):
+    return jax.vmap(self.env.reset)(jax.random.split(rng, self.num_envs))
+
+  def step(self, state, action):
+    return jax.vmap(self.env.step)(state, action)
+
+
+class AutoResetWrapper(playground_wrapper.Wrapper):
+  """Resets finished episodes with a fresh random draw.
+
+  The reset runs under a batch-level ``lax.cond``, so it costs nothing on the
+  steps where no episode ended (with fixed-length episodes all envs end
+  together). The last observation of a finished episode is kept in
+  ``info["terminal_obs"]`` for the replay buffer; ``reward``, ``done``,
+  ``metrics`` and ``info["truncation"]`` stay those of the transition that
+  ended it.
+  """
+
+  def reset(self, rng):
+    rng, reset_rng = jax.random.split(rng)
+    state = self.env.reset(rng)
+    info = dict(state.info, terminal_obs=state.obs, reset_rng=reset_rng)
+    return state.replace(info=info)
+
+  def step(self, state, action):
+    reset_rng = state.info["reset_rng"]
+    inner_info = {k: v for k, v in state.info.items()
+                  if k not in ("terminal_obs", "reset_rng")}
+    stepped = self.env.step(state.replace(info=inner_info), action)
+    done = stepped.done > 0
+
+    def fresh(rng):
+      rng, sub = jax.random.split(rng)
+      return self.env.reset(sub), rng
+
+    def keep(rng):
+      return stepped, rng
+
+    first, reset_rng = jax.lax.cond(jnp.any(done), fresh, keep, reset_rng)
+
+    def pick(new, old):
+      mask = done.reshape(done.shape + (1,) * (old.ndim - done.ndim))
+      return jnp.where(mask, new, old)
+
+    data = jax.tree.map(pick, first.data, stepped.data)
+    obs = jax.tree.map(pick, first.obs, stepped.obs)
+    info = jax.tree.map(pick, first.info, stepped.info)
+    info = dict(info, truncation=stepped.info["truncation"],
+                terminal_obs=stepped.obs, reset_rng=reset_rng)
+    return stepped.replace(data=data, obs=obs, info=info)
