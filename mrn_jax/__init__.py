@@ -1,5 +1,14 @@
-"""mrn_jax: preference-based RL (PEBBLE, Meta-Reward-Net) in JAX on MJX."""
+"""mrn_jax: preference-based RL (PEBBLE, Meta-Reward-Net) in JAX on MJX.
+
+Public API::
+
+    from mrn_jax import meta_update, meta_loss, MetaBatch, PreferenceBatch
+    from mrn_jax import envs          # envs.make(name, num_envs=...), list_tasks()
+"""
 
 from mrn_jax import envs
+from mrn_jax.meta import (MetaBatch, PreferenceBatch, meta_loss, meta_update,
+                          pseudo_critic_params)
 
-__all__ = ["envs"]
+__all__ = ["envs", "MetaBatch", "PreferenceBatch", "meta_loss", "meta_update",
+           "pseudo_critic_params"]

@@ -1,0 +1,67 @@
+"""Every field of an experiment, with the defaults of SAC on cheetah_run.
+
+Variants (``sac.py``, ``pebble.py``, ``mrn.py``) import this and change only
+what differs. Per-task values from REFERENCE.md are in ``tasks.py``.
+"""
+
+from ml_collections import config_dict
+
+
+def get_config():
+  c = config_dict.ConfigDict()
+  c.algo = "sac"  # 'sac' (true reward, the upper bound), 'pebble' or 'mrn'
+  c.task = "cheetah_run"  # a name from mrn_jax.envs.list_tasks()
+  c.env_overrides = config_dict.ConfigDict()  # fields of the task's default_config() to replace
+  c.seed = 0  # PRNG seed of the whole run
+  c.num_envs = 1  # environments stepped together in one vmap
+  c.num_train_steps = 1_000_000  # total environment steps (all envs together)
+  c.num_seed_steps = 5000  # initial uniform-random-action steps, no updates
+  c.replay_capacity = 0  # transitions kept; 0 means num_train_steps
+  c.batch_size = 1024  # SAC minibatch size
+  c.updates_per_step = 1  # SAC updates per vectorised env step
+  c.eval_frequency = 10_000  # env steps between evaluations
+  c.num_eval_episodes = 10  # parallel deterministic evaluation episodes
+  c.log_frequency = 1000  # env steps per jitted chunk and per log row
+  c.checkpoint_frequency = 0  # env steps between checkpoints; 0: only at the end
+  c.progress_bar = True  # show a tqdm bar with steps/s and the last evaluation
+
+  c.sac = config_dict.ConfigDict()
+  c.sac.hidden_dim = 1024  # units per hidden layer (actor and critic)
+  c.sac.hidden_depth = 2  # hidden layers (actor and critic)
+  c.sac.actor_lr = 5e-4  # actor Adam learning rate
+  c.sac.critic_lr = 5e-4  # critic Adam learning rate (also MRN's inner SGD step)
+  c.sac.alpha_lr = 1e-4  # temperature Adam learning rate
+  c.sac.init_temperature = 0.1  # initial entropy temperature alpha
+  c.sac.discount = 0.99  # discount gamma
+  c.sac.tau = 0.005  # soft target update rate
+  c.sac.target_update_period = 2  # updates between target updates
+  c.sac.actor_update_period = 1  # updates between actor/alpha updates
+  c.sac.log_std_min = -5.0  # lower bound of the actor's log-std
+  c.sac.log_std_max = 2.0  # upper bound of the actor's log-std
+
+  c.reward = config_dict.ConfigDict()
+  c.reward.ensemble_size = 3  # reward ensemble members
+  c.reward.hidden_dim = 256  # units per hidden layer of each member
+  c.reward.hidden_depth = 3  # hidden layers of each member
+  c.reward.lr = 3e-4  # Adam learning rate (supervised and outer loss)
+  c.reward.batch_size = 128  # minibatch of labelled pairs in a training session
+  c.reward.segment_length = 50  # steps per queried segment
+  c.reward.max_feedback = 100  # label budget
+  c.reward.reward_batch = 10  # queries per feedback session
+  c.reward.num_interact = 20_000  # env steps between feedback sessions
+  c.reward.reward_update = 50  # max epochs per training session
+  c.reward.feed_type = 1  # query selection: 0 uniform, 1 disagreement, 2 entropy
+  c.reward.large_batch = 10  # candidate multiplier for disagreement/entropy
+  c.reward.teacher = "oracle"  # oracle, mistake, noisy, skip, myopic, equal
+  c.reward.num_episodes = 100  # most recent episodes queries are drawn from
+  c.reward.dataset_capacity = 0  # preference pairs kept; 0 means max_feedback
+
+  c.unsup = config_dict.ConfigDict()
+  c.unsup.num_unsup_steps = 9000  # PEBBLE state-entropy exploration steps
+  c.unsup.knn_k = 5  # k of the k-NN state-entropy estimate
+  c.unsup.reset_update = 100  # catch-up SAC updates after the critic reset
+
+  c.meta = config_dict.ConfigDict()
+  c.meta.num_meta_steps = 1000  # env steps between MRN bilevel updates (N)
+  c.meta.outer_weight = 0.1  # weight of the outer (meta) loss
+  return c

@@ -1,0 +1,12 @@
+"""Meta-Reward-Net: PEBBLE plus the bilevel meta step every N steps.
+
+Usage: ``--config experiments/configs/mrn.py:<task>`` or ``:tiny``.
+"""
+
+from experiments.configs import pebble
+
+
+def get_config(arg: str = "walker_walk"):
+  config = pebble.get_config(arg)
+  config.algo = "mrn"
+  return config

@@ -1,0 +1,16 @@
+"""SAC with the true reward (the paper's upper bound).
+
+Usage: ``--config experiments/configs/sac.py:<task>`` or ``:tiny``.
+"""
+
+from experiments.configs import default, tasks
+
+
+def get_config(arg: str = "cheetah_run"):
+  config = default.get_config()
+  config.algo = "sac"
+  if arg == "tiny":
+    return tasks.tiny(config)
+  config = tasks.apply(config, arg)
+  config.num_seed_steps = 5000  # the pure SAC baseline's seed steps
+  return config

@@ -1,0 +1,69 @@
+"""Per-task settings of the paper and the official scripts (REFERENCE.md §1).
+
+``apply(config, task)`` writes a task's row into a config made by
+``default.get_config()``.
+"""
+
+# task: (family, SAC lr, max_feedback, reward_batch, num_interact,
+#        reward_update, num_meta_steps N)
+TASKS = {
+    "walker_walk": ("dmc", 5e-4, 100, 10, 20_000, 50, 1000),
+    "cheetah_run": ("dmc", 5e-4, 100, 10, 20_000, 50, 5000),
+    "quadruped_walk": ("dmc", 1e-4, 700, 70, 30_000, 50, 3000),
+    "button-press": ("metaworld", 3e-4, 100, 10, 5000, 10, 5000),
+    "window-open": ("metaworld", 3e-4, 100, 10, 5000, 10, 5000),
+    "door-open": ("metaworld", 3e-4, 1000, 10, 5000, 10, 5000),
+    "drawer-open": ("metaworld", 3e-4, 1000, 10, 5000, 10, 5000),
+    "sweep-into": ("metaworld", 3e-4, 4000, 50, 5000, 10, 10_000),
+    "hammer": ("metaworld", 3e-4, 10_000, 50, 5000, 20, 5000),
+}
+
+# family: (hidden_dim, hidden_depth, batch_size)
+NETWORKS = {"dmc": (1024, 2, 1024), "metaworld": (256, 3, 512)}
+
+
+def apply(config, task: str):
+  """Sets ``config`` to the paper's values for ``task`` and returns it."""
+  if task not in TASKS:
+    raise ValueError(f"no paper settings for task {task!r}; known: "
+                     f"{', '.join(sorted(TASKS))}")
+  family, lr, max_feedback, reward_batch, num_interact, reward_update, n = (
+      TASKS[task])
+  hidden_dim, hidden_depth, batch_size = NETWORKS[family]
+  config.task = task
+  config.sac.hidden_dim = hidden_dim
+  config.sac.hidden_depth = hidden_depth
+  config.batch_size = batch_size
+  config.sac.actor_lr = lr
+  config.sac.critic_lr = lr
+  config.reward.max_feedback = max_feedback
+  config.reward.reward_batch = reward_batch
+  config.reward.num_interact = num_interact
+  config.reward.reward_update = reward_update
+  config.meta.num_meta_steps = n
+  return config
+
+
+def tiny(config):
+  """A CPU demo/test size: small networks, short run, frequent feedback."""
+  config.task = "cheetah_run"
+  config.num_train_steps = 3000
+  config.num_seed_steps = 500
+  config.batch_size = 64
+  config.sac.hidden_dim = 64
+  config.sac.hidden_depth = 2
+  config.eval_frequency = 1000
+  config.num_eval_episodes = 2
+  config.log_frequency = 500
+  config.env_overrides.episode_length = 250
+  config.reward.hidden_dim = 32
+  config.reward.segment_length = 25
+  config.reward.max_feedback = 20
+  config.reward.reward_batch = 5
+  config.reward.num_interact = 500
+  config.reward.reward_update = 5
+  config.reward.num_episodes = 10
+  config.unsup.num_unsup_steps = 500
+  config.unsup.reset_update = 10
+  config.meta.num_meta_steps = 250
+  return config

@@ -1,0 +1,124 @@
+"""Experiment config validation, run before anything is compiled.
+
+Every error names the field at fault, so a bad command line fails in
+milliseconds instead of after a compile.
+"""
+
+from __future__ import annotations
+
+from mrn_jax.envs import registry
+
+ALGOS = ("sac", "pebble", "mrn")
+FEED_TYPES = {0: "uniform", 1: "disagreement", 2: "entropy"}
+TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
+
+
+class ConfigError(ValueError):
+  """A config field has a bad value; the message names the field."""
+
+
+def _check(ok: bool, field: str, message: str):
+  if not ok:
+    raise ConfigError(f"config.{field}: {message}")
+
+
+def _positive_int(config, field: str):
+  value = config
+  for part in field.split("."):
+    value = value[part]
+  _check(isinstance(value, int) and not isinstance(value, bool) and value > 0,
+         field, f"must be a positive integer, got {value!r}")
+
+
+def is_pbrl(config) -> bool:
+  """Whether the run learns its reward from preferences."""
+  return config.algo in ("pebble", "mrn")
+
+
+def replay_capacity(config) -> int:
+  return config.replay_capacity or config.num_train_steps
+
+
+def validate(config) -> None:
+  """Raises :class:`ConfigError` naming the first bad field."""
+  _check(config.algo in ALGOS, "algo",
+         f"unknown algorithm {config.algo!r}; valid: {', '.join(ALGOS)}")
+  try:
+    task = registry.resolve_name(config.task)
+  except ValueError as e:
+    raise ConfigError(f"config.task: {e}") from None
+  try:
+    task_config = registry.task_config(task, **dict(config.env_overrides))
+  except ValueError as e:
+    raise ConfigError(f"config.env_overrides: {e}") from None
+  for field in ("num_envs", "num_train_steps", "batch_size", "updates_per_step",
+                "eval_frequency", "num_eval_episodes", "log_frequency",
+                "sac.hidden_dim", "sac.hidden_depth",
+                "sac.target_update_period", "sac.actor_update_period"):
+    _positive_int(config, field)
+  _check(isinstance(config.num_seed_steps, int) and config.num_seed_steps >= 0,
+         "num_seed_steps", f"must be >= 0, got {config.num_seed_steps!r}")
+  _check(config.replay_capacity >= 0, "replay_capacity",
+         f"must be >= 0 (0 means num_train_steps), got {config.replay_capacity}")
+  _check(config.batch_size <= replay_capacity(config), "batch_size",
+         f"{config.batch_size} is larger than the replay buffer "
+         f"({replay_capacity(config)} transitions)")
+  _check(config.log_frequency % config.num_envs == 0, "log_frequency",
+         f"{config.log_frequency} must be a multiple of num_envs "
+         f"({config.num_envs})")
+  for field in ("eval_frequency", "num_train_steps"):
+    _check(config[field] % config.log_frequency == 0, field,
+           f"{config[field]} must be a multiple of log_frequency "
+           f"({config.log_frequency})")
+  _check(config.checkpoint_frequency >= 0 and
+         config.checkpoint_frequency % config.log_frequency == 0,
+         "checkpoint_frequency",
+         "must be 0 or a non-negative multiple of log_frequency")
+  for field in ("discount", "tau"):
+    value = config.sac[field]
+    _check(0.0 < value <= 1.0, f"sac.{field}", f"must be in (0, 1], got {value}")
+  for field in ("actor_lr", "critic_lr", "alpha_lr", "init_temperature"):
+    _check(config.sac[field] > 0, f"sac.{field}", "must be > 0")
+  if is_pbrl(config):
+    _validate_pbrl(config, task_config)
+
+
+def _validate_pbrl(config, task_config) -> None:
+  r = config.reward
+  for field in ("ensemble_size", "hidden_dim", "hidden_depth", "batch_size",
+                "segment_length", "max_feedback", "reward_batch",
+                "num_interact", "reward_update", "large_batch",
+                "num_episodes"):
+    _positive_int(config, f"reward.{field}")
+  _check(r.max_feedback >= r.reward_batch, "reward.max_feedback",
+         f"{r.max_feedback} is smaller than reward.reward_batch "
+         f"({r.reward_batch}): not even one feedback session fits")
+  _check(r.feed_type in FEED_TYPES, "reward.feed_type",
+         f"unknown feed_type {r.feed_type!r}; valid: "
+         + ", ".join(f"{k} ({v})" for k, v in FEED_TYPES.items()))
+  _check(r.teacher in TEACHERS, "reward.teacher",
+         f"unknown teacher {r.teacher!r}; valid: {', '.join(TEACHERS)}")
+  episode_length = int(task_config.episode_length)
+  _check(r.segment_length <= episode_length, "reward.segment_length",
+         f"{r.segment_length} is longer than an episode ({episode_length} "
+         "steps)")
+  _check(r.dataset_capacity == 0 or r.dataset_capacity >= r.max_feedback,
+         "reward.dataset_capacity", "must be 0 or >= reward.max_feedback")
+  _check(r.lr > 0, "reward.lr", "must be > 0")
+  u = config.unsup
+  _check(u.num_unsup_steps >= 0, "unsup.num_unsup_steps", "must be >= 0")
+  _positive_int(config, "unsup.knn_k")
+  _check(u.reset_update >= 0, "unsup.reset_update", "must be >= 0")
+  start = config.num_seed_steps + u.num_unsup_steps
+  _check(start % config.log_frequency == 0, "unsup.num_unsup_steps",
+         f"num_seed_steps + num_unsup_steps ({start}) must be a multiple of "
+         f"log_frequency ({config.log_frequency}): feedback happens between "
+         "chunks")
+  _check(start > 0, "num_seed_steps",
+         "PbRL needs seed or unsupervised steps before the first feedback")
+  _check(r.num_interact % config.log_frequency == 0, "reward.num_interact",
+         f"{r.num_interact} must be a multiple of log_frequency "
+         f"({config.log_frequency})")
+  if config.algo == "mrn":
+    _positive_int(config, "meta.num_meta_steps")
+    _check(config.meta.outer_weight >= 0, "meta.outer_weight", "must be >= 0")

@@ -1,0 +1,55 @@
+"""End to end through the CLI: a tiny SAC run writes its run directory, and a
+second launch on the same workdir resumes from the checkpoint."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _cli(*args, timeout=900):
+  cmd = [sys.executable, "-m", "experiments.train", *args]
+  return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
+                        timeout=timeout, check=False)
+
+
+def _rows(workdir):
+  with open(os.path.join(workdir, "metrics.csv")) as f:
+    return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_sac_cli_run_writes_csv_and_resumes(tmp_path):
+  workdir = str(tmp_path / "run")
+  cache = str(tmp_path / "cache")
+  common = ["--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
+            f"--compilation_cache={cache}", "--config.progress_bar=False",
+            "--config.log_frequency=250", "--config.eval_frequency=500",
+            "--config.num_seed_steps=250", "--config.replay_capacity=1000"]
+  first = _cli(*common, "--config.num_train_steps=500")
+  assert first.returncode == 0, first.stderr[-3000:]
+  assert "true return" in first.stdout
+  rows = _rows(workdir)
+  assert [int(r["step"]) for r in rows] == [0, 250, 500]
+  assert float(rows[-1]["training/updates_fraction"]) == 1.0
+  assert rows[-1]["eval/episode_return"] != ""
+  config = json.load(open(os.path.join(workdir, "config.json")))
+  assert config["algo"] == "sac" and config["num_train_steps"] == 500
+  assert os.listdir(os.path.join(workdir, "checkpoints"))
+
+  second = _cli(*common, "--config.num_train_steps=750")
+  assert second.returncode == 0, second.stderr[-3000:]
+  steps = [int(r["step"]) for r in _rows(workdir)]
+  assert steps == [0, 250, 500, 750], steps  # resumed at 500, not restarted
+
+
+def test_cli_rejects_bad_config_before_compiling():
+  out = _cli("--config", "experiments/configs/sac.py:tiny",
+             "--config.batch_size=-3", timeout=120)
+  assert out.returncode != 0
+  assert "config.batch_size" in out.stderr

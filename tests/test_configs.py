@@ -1,0 +1,78 @@
+"""Every config file loads and validates; bad values fail naming the field."""
+
+import importlib
+import pathlib
+
+import pytest
+
+from experiments.configs import tasks
+from mrn_jax import config as config_lib
+from mrn_jax import envs
+
+CONFIG_DIR = pathlib.Path(__file__).parents[1] / "experiments" / "configs"
+VARIANTS = ("sac", "pebble", "mrn")
+
+
+def _load(variant, arg):
+  return importlib.import_module(f"experiments.configs.{variant}").get_config(arg)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("arg", ["tiny", *tasks.TASKS])
+def test_config_loads_and_validates(variant, arg):
+  config = _load(variant, arg)
+  assert config.algo == variant
+  if config.task in envs.list_tasks():
+    config_lib.validate(config)
+  else:  # a task of a later issue: a clear error naming the field
+    with pytest.raises(config_lib.ConfigError, match="config.task: unknown"):
+      config_lib.validate(config)
+
+
+def test_paper_values():
+  walker = _load("mrn", "walker_walk")
+  assert (walker.sac.hidden_dim, walker.sac.hidden_depth, walker.batch_size) == (
+      1024, 2, 1024)
+  assert walker.meta.num_meta_steps == 1000 and walker.reward.max_feedback == 100
+  assert walker.num_seed_steps == 1000 and walker.unsup.num_unsup_steps == 9000
+  hammer = _load("pebble", "hammer")
+  assert (hammer.sac.hidden_dim, hammer.sac.hidden_depth, hammer.batch_size) == (
+      256, 3, 512)
+  assert hammer.sac.critic_lr == 3e-4 and hammer.reward.max_feedback == 10_000
+  assert _load("sac", "cheetah_run").num_seed_steps == 5000
+  assert _load("mrn", "sweep-into").meta.num_meta_steps == 10_000
+
+
+def test_every_field_is_commented():
+  for path in CONFIG_DIR.glob("default.py"):
+    for line in path.read_text().splitlines():
+      if line.strip().startswith("c.") and "=" in line and "ConfigDict()" not in line:
+        assert "#" in line, f"uncommented field in {path.name}: {line.strip()}"
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("num_train_steps", -5, "config.num_train_steps"),
+    ("task", "nope", "config.task: unknown task 'nope'"),
+    ("algo", "ppo2", "config.algo"),
+    ("batch_size", 10_000, "config.batch_size: 10000 is larger than the replay"),
+    ("reward.max_feedback", 2, "config.reward.max_feedback: 2 is smaller"),
+    ("reward.feed_type", 7, "config.reward.feed_type: unknown feed_type 7"),
+    ("reward.teacher", "sloppy", "config.reward.teacher: unknown teacher"),
+    ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
+])
+def test_bad_values_name_the_field(field, value, match):
+  config = _load("mrn", "tiny")
+  section = config
+  *parents, leaf = field.split(".")
+  for p in parents:
+    section = section[p]
+  section[leaf] = value
+  with pytest.raises(config_lib.ConfigError, match=match):
+    config_lib.validate(config)
+
+
+def test_unknown_env_override_lists_valid_keys():
+  config = _load("sac", "tiny")
+  config.env_overrides.not_a_field = 1
+  with pytest.raises(config_lib.ConfigError, match="valid keys: .*episode_length"):
+    config_lib.validate(config)

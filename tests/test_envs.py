@@ -1,0 +1,63 @@
+"""Every registered task: jit reset/step, shapes, no NaN over 100 steps."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrn_jax import envs
+
+NUM_ENVS = 2
+NUM_STEPS = 100
+
+
+@pytest.mark.parametrize("name", envs.list_tasks())
+def test_task_resets_and_steps_without_nan(name):
+  env = envs.make(name, num_envs=NUM_ENVS)
+
+  @jax.jit
+  def rollout(key):
+    state = env.reset(key)
+
+    def step(state, k):
+      action = jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1,
+                                  maxval=1)
+      state = env.step(state, action)
+      return state, (state.obs, state.reward, state.done)
+
+    keys = jax.random.split(jax.random.PRNGKey(1), NUM_STEPS)
+    return state, jax.lax.scan(step, state, keys)
+
+  first, (last, (obs, reward, done)) = rollout(jax.random.PRNGKey(0))
+  obs_size = env.observation_size
+  assert first.obs.shape == (NUM_ENVS, obs_size)
+  assert obs.shape == (NUM_STEPS, NUM_ENVS, obs_size)
+  assert reward.shape == done.shape == (NUM_STEPS, NUM_ENVS)
+  assert np.isfinite(obs).all() and np.isfinite(reward).all()
+  assert not np.any(done)  # no episode of these tasks ends within 100 steps
+  assert np.asarray(last.info["steps"]).tolist() == [NUM_STEPS] * NUM_ENVS
+  assert float(jnp.abs(obs[-1] - obs[0]).max()) > 0  # the physics moves
+
+
+def test_unknown_task_and_override_fail_with_valid_names():
+  with pytest.raises(ValueError, match="registered tasks: .*cheetah_run"):
+    envs.make("cheetah_walk")
+  with pytest.raises(ValueError, match="valid keys: .*episode_length"):
+    envs.make("cheetah_run", num_envs=2, bogus=1)
+
+
+def test_truncation_and_auto_reset():
+  env = envs.make("cheetah_run", num_envs=2, episode_length=3)
+  step = jax.jit(env.step)
+  state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+  action = jnp.zeros((2, env.action_size))
+  for _ in range(2):
+    state = step(state, action)
+    assert not np.any(state.done)
+  before = state.obs
+  state = step(state, action)
+  np.testing.assert_array_equal(state.done, 1.0)
+  np.testing.assert_array_equal(state.info["truncation"], 1.0)
+  np.testing.assert_array_equal(state.info["steps"], 0)  # reset happened
+  assert not np.allclose(state.info["terminal_obs"], state.obs)
+  assert not np.allclose(state.info["terminal_obs"], before)

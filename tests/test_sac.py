@@ -1,0 +1,160 @@
+"""SAC: losses against hand computation, probe problems, determinism."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrn_jax.rl import networks, sac as sac_lib
+
+
+def _np_mlp(params, x):
+  """Reference ReLU MLP in numpy from a flax param dict (Dense_0, Dense_1...)."""
+  layers = sorted(params, key=lambda k: int(k.split("_")[1]))
+  for i, name in enumerate(layers):
+    x = x @ np.asarray(params[name]["kernel"]) + np.asarray(params[name]["bias"])
+    if i < len(layers) - 1:
+      x = np.maximum(x, 0.0)
+  return x
+
+
+@pytest.fixture(scope="module")
+def tiny():
+  agent = sac_lib.make_sac(obs_size=2, action_size=1, hidden_sizes=(3,))
+  state = agent.init(jax.random.PRNGKey(0))
+  return agent, state
+
+
+def test_critic_loss_matches_hand_computation(tiny):
+  agent, state = tiny
+  obs = np.array([[0.5, -1.0], [2.0, 0.25]], np.float32)
+  action = np.array([[0.3], [-0.7]], np.float32)
+  reward = np.array([1.0, -0.5], np.float32)
+  bootstrap = np.array([0.2, 0.0], np.float32)
+  heads = state.critic_params["params"]["VmapMLP_0"]
+  x = np.concatenate([obs, action], -1)
+  expected = 0.0
+  for h in range(2):
+    head = jax.tree.map(lambda p: np.asarray(p)[h], heads)
+    q = _np_mlp(head, x)[:, 0]
+    expected += np.mean((q - reward - bootstrap) ** 2)
+  got = agent.critic_loss(state.critic_params, obs, action, reward, bootstrap)
+  np.testing.assert_allclose(got, expected, rtol=1e-5)
+
+
+def test_reward_stays_differentiable_in_td_loss(tiny):
+  agent, state = tiny
+  obs, action = jnp.ones((4, 2)), jnp.zeros((4, 1))
+  grad = jax.grad(lambda r: agent.critic_loss(state.critic_params, obs, action,
+                                              r, jnp.zeros(4)))(jnp.ones(4))
+  q = agent.critic_apply(state.critic_params, obs, action)
+  # d/dr Σ_h mean_B (q − r)² = −2/B Σ_h (q − r)
+  np.testing.assert_allclose(grad, -2.0 / 4 * (q - 1.0).sum(0), rtol=1e-5)
+
+
+def test_tanh_gaussian_log_prob_matches_closed_form():
+  key = jax.random.PRNGKey(3)
+  mean = jnp.array([[0.3, -1.2]])
+  log_std = jnp.array([[-0.5, 0.1]])
+  action, log_prob = networks.sample_tanh_gaussian(key, mean, log_std)
+  noise = np.asarray(jax.random.normal(key, mean.shape))
+  u = np.asarray(mean) + np.exp(np.asarray(log_std)) * noise
+  std = np.exp(np.asarray(log_std))
+  gauss = -0.5 * ((u - np.asarray(mean)) / std) ** 2 - np.log(
+      std * np.sqrt(2 * np.pi))
+  expected = (gauss - np.log(1 - np.tanh(u) ** 2)).sum()
+  np.testing.assert_allclose(action, np.tanh(u), rtol=1e-6)
+  np.testing.assert_allclose(log_prob[0], expected, rtol=1e-5)
+
+
+def test_log_std_bounds():
+  actor = networks.Actor((4,), 2, -5.0, 2.0)
+  params = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)))
+  _, log_std = actor.apply(params, 1e3 * jax.random.normal(
+      jax.random.PRNGKey(1), (64, 3)))
+  assert float(log_std.min()) >= -5.0 and float(log_std.max()) <= 2.0
+  assert float(log_std.max() - log_std.min()) > 1.0  # the bounds are reached
+
+
+def test_bootstrap_and_alpha_loss(tiny):
+  agent, state = tiny
+  next_obs = jnp.ones((3, 2))
+  zero = agent.bootstrap(state, next_obs, jnp.zeros(3), jax.random.PRNGKey(0))
+  np.testing.assert_array_equal(zero, 0.0)  # termination: no bootstrap
+  key = jax.random.PRNGKey(1)
+  full = agent.bootstrap(state, next_obs, jnp.full(3, 0.99), key)
+  a, logp = agent.sample_action(state.actor_params, next_obs, key)
+  q = agent.critic_apply(state.target_critic_params, next_obs, a).min(0)
+  np.testing.assert_allclose(full, 0.99 * (q - 0.1 * logp), rtol=1e-5)
+  log_prob = jnp.array([-1.0, 0.5])
+  expected = 0.1 * np.mean(-np.asarray(log_prob) + 1.0)  # target entropy −1
+  np.testing.assert_allclose(agent.alpha_loss(jnp.log(0.1), log_prob),
+                             expected, rtol=1e-5)
+
+
+def _probe_batch(key, n=256):
+  """One-step probe: reward −(a − 0.5)², every transition terminal."""
+  obs = jnp.ones((n, 2))
+  action = jax.random.uniform(key, (n, 1), minval=-1.0, maxval=1.0)
+  return sac_lib.Transition(obs, action, obs, -(action[:, 0] - 0.5) ** 2,
+                            jnp.zeros(n))
+
+
+@functools.lru_cache(maxsize=None)
+def _probe_run(seed: int, num_updates: int):
+  agent = sac_lib.make_sac(obs_size=2, action_size=1, hidden_sizes=(32, 32),
+                           actor_lr=3e-3, critic_lr=3e-3, init_temperature=0.01,
+                           alpha_lr=0.0)
+
+  @jax.jit
+  def run(key):
+    state = agent.init(key)
+
+    def step(state, k):
+      bk, uk = jax.random.split(k)
+      return agent.update(state, _probe_batch(bk), uk)
+
+    state, metrics = jax.lax.scan(step, state,
+                                  jax.random.split(key, num_updates))
+    return state, metrics
+
+  return agent, run(jax.random.PRNGKey(seed))
+
+
+def test_probe_q_value_and_policy_are_learned():
+  agent, (state, _) = _probe_run(0, 1500)
+  actions = jnp.linspace(-1, 1, 9)[:, None]
+  q = agent.critic_apply(state.critic_params, jnp.ones((9, 2)), actions)
+  expected = np.broadcast_to(-(actions[:, 0] - 0.5) ** 2, q.shape)
+  np.testing.assert_allclose(q, expected, atol=0.08)
+  best = agent.deterministic_action(state.actor_params, jnp.ones((1, 2)))
+  assert abs(float(best[0, 0]) - 0.5) < 0.15
+
+
+def test_same_seed_same_parameters():
+  _, (a, _) = _probe_run(0, 1500)
+  _, (b, _) = _probe_run.__wrapped__(0, 1500)  # rebuilt and recompiled
+  _, (c, _) = _probe_run(1, 1500)
+  for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    np.testing.assert_array_equal(x, y)
+  assert not np.allclose(a.critic_params["params"]["VmapMLP_0"]["Dense_0"]
+                         ["kernel"], c.critic_params["params"]["VmapMLP_0"]
+                         ["Dense_0"]["kernel"])
+
+
+def test_target_update_period(tiny):
+  agent, state = tiny
+  batch = _probe_batch(jax.random.PRNGKey(0), 8)
+  s1, _ = agent.update(state, batch, jax.random.PRNGKey(1))
+  # After the 1st update (period 2) the target is unchanged...
+  for x, y in zip(jax.tree.leaves(s1.target_critic_params),
+                  jax.tree.leaves(state.target_critic_params)):
+    np.testing.assert_array_equal(x, y)
+  s2, _ = agent.update(s1, batch, jax.random.PRNGKey(2))
+  # ...and after the 2nd it moved by tau towards the critic.
+  t, p = (jax.tree.leaves(s2.target_critic_params)[0],
+          jax.tree.leaves(s2.critic_params)[0])
+  t0 = jax.tree.leaves(s1.target_critic_params)[0]
+  np.testing.assert_allclose(t, 0.995 * t0 + 0.005 * p, rtol=1e-5, atol=1e-7)
