@@ -114,8 +114,10 @@ def _validate_pbrl(config, task_config) -> None:
          f"num_seed_steps + num_unsup_steps ({start}) must be a multiple of "
          f"log_frequency ({config.log_frequency}): feedback happens between "
          "chunks")
-  _check(start > 0, "num_seed_steps",
-         "PbRL needs seed or unsupervised steps before the first feedback")
+  _check(start >= episode_length * config.num_envs, "unsup.num_unsup_steps",
+         f"num_seed_steps + num_unsup_steps ({start}) must cover at least one "
+         f"episode per env ({episode_length} × {config.num_envs} steps): "
+         "queries are drawn from stored episodes")
   _check(r.num_interact % config.log_frequency == 0, "reward.num_interact",
          f"{r.num_interact} must be a multiple of log_frequency "
          f"({config.log_frequency})")

@@ -178,8 +178,9 @@ class Trainer:
         recent_returns=recent, num_episodes=ts.num_episodes + num_done,
         pbrl=pbrl)
 
-  def sac_updates(self, ts: TrainState, key, use_true_reward: bool):
-    """``updates_per_step`` ordinary SAC updates on replay batches."""
+  def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
+                  num_updates: int | None = None):
+    """``num_updates`` (default ``updates_per_step``) ordinary SAC updates."""
     cfg = self.config
 
     def one(sac_state, k):
@@ -188,7 +189,7 @@ class Trainer:
                             cfg.sac.discount, use_true_reward)
       return self.sac.update(sac_state, batch, update_key)
 
-    keys = jax.random.split(key, cfg.updates_per_step)
+    keys = jax.random.split(key, num_updates or cfg.updates_per_step)
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
     return ts.replace(sac=sac_state), jax.tree.map(jnp.mean, metrics)
 

@@ -1,0 +1,221 @@
+"""The preference-learning phases of the trainer: PEBBLE and MRN.
+
+Composes the reward learner (``mrn_jax.reward``), PEBBLE's state entropy
+(``mrn_jax.pebble``), MRN's bilevel step (``mrn_jax.meta``) and SAC for
+:class:`mrn_jax.train.Trainer`. Schedule (REFERENCE.md §1):
+
+* steps < ``num_seed_steps``: random actions, no updates;
+* then ``num_unsup_steps`` of SAC on the k-NN state-entropy reward;
+* at ``num_seed_steps + num_unsup_steps``: the first feedback session
+  (uniform queries), relabel the buffer, reset the critic, ``reset_update``
+  catch-up updates;
+* every ``num_interact`` steps while labels remain: a feedback session, then
+  relabel;
+* every step: SAC on the buffer's (learned) reward; for MRN, every
+  ``num_meta_steps`` steps while labels remain, the bilevel step instead:
+  pseudo-step → outer Adam step of ψ → real critic/actor/α update with the new
+  reward → relabel.
+
+Time limits are truncation everywhere (the bootstrap uses γ·(1 − terminal)),
+including inside the bilevel step, where the official code does not bootstrap
+at time-limit ends.
+"""
+
+from __future__ import annotations
+
+import flax
+import jax
+import jax.numpy as jnp
+
+from mrn_jax import meta, pebble, replay, reward
+
+
+@flax.struct.dataclass
+class PbRLState:
+  """The preference learner's part of the train state.
+
+  Attributes:
+    reward: the reward ensemble and its Adam state.
+    prefs: the preference dataset.
+    episodes: the last episodes, queries are drawn from them.
+    entropy_stats: running std of the k-NN distance (PEBBLE).
+    total_feedback: labels spent so far.
+    num_sessions: feedback sessions so far.
+    accuracy: the reward model's training accuracy after the last session.
+  """
+
+  reward: reward.RewardLearnerState
+  prefs: reward.PreferenceDataset
+  episodes: reward.EpisodeStore
+  entropy_stats: pebble.RunningMeanStd
+  total_feedback: jax.Array
+  num_sessions: jax.Array
+  accuracy: jax.Array
+
+
+class PbRLPhases:
+  """PEBBLE/MRN phases over a :class:`mrn_jax.train.Trainer`."""
+
+  def __init__(self, trainer):
+    self.trainer = trainer
+    self.config = config = trainer.config
+    r = config.reward
+    self.is_mrn = config.algo == "mrn"
+    self.optimizer = reward.make_reward_optimizer(r.lr)
+    self.teacher = reward.make_teacher(r.teacher)
+    reward_trainer = reward.make_reward_trainer(
+        self.optimizer, max_epochs=r.reward_update, batch_size=r.batch_size)
+    self.session = reward.make_feedback_session(
+        self.teacher, reward_trainer, feed_type=r.feed_type,
+        num_queries=r.reward_batch, segment_length=r.segment_length,
+        large_batch=r.large_batch)
+    self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
+    self.feedback = jax.jit(self._feedback, donate_argnums=0)
+
+  def init(self, key) -> PbRLState:
+    t, r = self.trainer, self.config.reward
+    return PbRLState(
+        reward=reward.init_reward_learner(
+            key, t.obs_size, t.action_size, n_members=r.ensemble_size,
+            hidden_size=r.hidden_dim, depth=r.hidden_depth,
+            optimizer=self.optimizer),
+        prefs=reward.init_preferences(
+            r.dataset_capacity or r.max_feedback, r.segment_length,
+            t.obs_size, t.action_size),
+        episodes=reward.init_episode_store(
+            self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
+            max_episodes=r.num_episodes),
+        entropy_stats=pebble.init_running_stats(),
+        total_feedback=jnp.zeros((), jnp.int32),
+        num_sessions=jnp.zeros((), jnp.int32),
+        accuracy=jnp.zeros(()))
+
+  # -- inside the scan -----------------------------------------------------
+  def reward_fn(self, params):
+    return lambda obs, action: reward.mean_reward(params, obs, action)
+
+  def reward_for_insert(self, ts, obs, action):
+    """The learned reward of new transitions (the buffer stays relabelled)."""
+    return reward.mean_reward(ts.pbrl.reward.params, obs, action)
+
+  def record_step(self, pbrl: PbRLState, obs, action, true_reward, done):
+    del done  # fixed-length episodes: the store counts steps itself
+    return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
+                                                 true_reward))
+
+  def update_branches(self, ts):
+    step = ts.env_steps
+    cfg = self.config
+    index = jnp.where(step < cfg.num_seed_steps, 0,
+                      jnp.where(step < self.unsup_end, 1, 2))
+    branches = [lambda t, k: (t, {}), self._unsup_update,
+                lambda t, k: self.trainer.sac_updates(t, k, False)]
+    if self.is_mrn:
+      n = cfg.meta.num_meta_steps
+      crosses = (step // n) != ((step + cfg.num_envs) // n)
+      labels_left = ts.pbrl.total_feedback < cfg.reward.max_feedback
+      meta_now = (index == 2) & crosses & labels_left & (
+          ts.pbrl.total_feedback > 0)
+      index = jnp.where(meta_now, 3, index)
+      branches.append(self._meta_update)
+    return branches, index
+
+  def _unsup_update(self, ts, key):
+    """SAC on PEBBLE's normalised k-NN state-entropy reward."""
+    cfg = self.config
+    sample_key, update_key = jax.random.split(key)
+    batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
+                          cfg.sac.discount)
+    intrinsic, stats = pebble.state_entropy_reward(
+        batch.obs, ts.buffer.obs, ts.buffer.size, ts.pbrl.entropy_stats,
+        k=cfg.unsup.knn_k)
+    sac_state, metrics = self.trainer.sac.update(
+        ts.sac, batch._replace(reward=intrinsic), update_key)
+    ts = ts.replace(sac=sac_state,
+                    pbrl=ts.pbrl.replace(entropy_stats=stats))
+    return ts, {**metrics, "training/intrinsic_reward": intrinsic.mean()}
+
+  def _meta_update(self, ts, key):
+    """MRN's bilevel step in place of this step's ordinary update."""
+    cfg, sac = self.config, self.trainer.sac
+    sample_key, boot_key, shuffle_key, actor_key = jax.random.split(key, 4)
+    batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
+                          cfg.sac.discount)
+    bootstrap = sac.bootstrap(ts.sac, batch.next_obs, batch.discount, boot_key)
+    recent = reward.recent_first_steps(ts.pbrl.prefs, cfg.reward.reward_batch,
+                                       shuffle_key)
+    prefs = meta.PreferenceBatch(recent.obs0, recent.action0, recent.obs1,
+                                 recent.action1, recent.label)
+    learner = ts.pbrl.reward
+    params, opt_state, metrics = meta.meta_update(
+        learner.params, learner.opt_state, ts.sac.critic_params,
+        meta.MetaBatch(batch.obs, batch.action, bootstrap), prefs,
+        reward_apply=reward.mean_reward, critic_apply=sac.critic_apply,
+        reward_optimizer=self.optimizer, inner_lr=cfg.sac.critic_lr,
+        outer_weight=cfg.meta.outer_weight)
+    # The real update with the new reward (no gradient into ψ), same batch.
+    new_reward = jax.lax.stop_gradient(
+        reward.mean_reward(params, batch.obs, batch.action))
+    real = batch._replace(reward=new_reward)
+    critic_key, actor_key = jax.random.split(actor_key)
+    sac_state, sac_metrics = sac.critic_step(ts.sac, real, critic_key)
+    sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
+                                               sac_metrics)
+    buffer = replay.relabel(ts.buffer, self.reward_fn(params))
+    pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
+                                                  opt_state=opt_state))
+    ts = ts.replace(sac=sac_state, buffer=buffer, pbrl=pbrl)
+    return ts, {**sac_metrics, **metrics, "meta/steps": 1.0}
+
+  def chunk_metrics(self, ts) -> dict:
+    return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
+            "pbrl/reward_accuracy": ts.pbrl.accuracy,
+            "pbrl/num_sessions": ts.pbrl.num_sessions.astype(jnp.float32)}
+
+  # -- between chunks (Python-driven) --------------------------------------
+  def _feedback(self, ts, key, first):
+    """One feedback session, relabel; at the first, critic reset + catch-up.
+
+    ``first`` is traced, so the first and later sessions share one program.
+    """
+    cfg = self.config
+    session_key, reset_key, update_key = jax.random.split(key, 3)
+    pbrl = ts.pbrl
+    budget_left = cfg.reward.max_feedback - pbrl.total_feedback
+    learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
+                                           pbrl.episodes, session_key, first,
+                                           budget_left)
+    labelled = metrics["reward/labelled"].astype(jnp.int32)
+    pbrl = pbrl.replace(reward=learner, prefs=prefs,
+                        total_feedback=pbrl.total_feedback + labelled,
+                        num_sessions=pbrl.num_sessions + 1,
+                        accuracy=metrics["reward/accuracy"])
+    ts = ts.replace(pbrl=pbrl,
+                    buffer=replay.relabel(ts.buffer,
+                                          self.reward_fn(learner.params)))
+
+    def reset_and_catch_up(ts):
+      ts = ts.replace(sac=self.trainer.sac.reset_critic(ts.sac, reset_key))
+      if cfg.unsup.reset_update > 0:
+        ts, _ = self.trainer.sac_updates(ts, update_key, False,
+                                         num_updates=cfg.unsup.reset_update)
+      return ts
+
+    ts = jax.lax.cond(first, reset_and_catch_up, lambda t: t, ts)
+    metrics = {f"pbrl/{k.split('/', 1)[1]}": v for k, v in metrics.items()
+               if jnp.ndim(v) == 0}
+    return ts, metrics
+
+  def before_chunk(self, ts, step: int):
+    """Runs a feedback session when one is due at ``step``."""
+    cfg = self.config
+    if step < self.unsup_end:
+      return ts, {}
+    first = step == self.unsup_end
+    due = (step - self.unsup_end) % cfg.reward.num_interact == 0
+    if not due or int(ts.pbrl.total_feedback) >= cfg.reward.max_feedback:
+      return ts, {}
+    key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), step)
+    ts, metrics = self.feedback(ts, key, jnp.asarray(first))
+    return ts, {k: float(v) for k, v in jax.device_get(metrics).items()}
+
