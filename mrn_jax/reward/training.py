@@ -1,0 +1,136 @@
+"""Supervised reward training session (REFERENCE §1, B-Pref ``train_reward``).
+
+One session: up to ``max_epochs`` (``reward_update``) epochs over all
+``count`` labelled pairs. Every epoch each member gets its own shuffle of the
+pairs; minibatch b of every member is stacked into one Adam step on the sum of
+the members' mean losses (eq. 2). The last minibatch of an epoch holds
+``count mod batch_size`` pairs when that is not 0. The session stops early
+once the members' mean training accuracy of an epoch exceeds
+``stop_accuracy``.
+
+Cost per epoch: ceil(count / batch_size) steps of n_members × batch_size × 2 ×
+H forward/backward passes, plus one argsort of ``capacity`` keys per member
+(the shuffle), so keep ``capacity`` near the label budget.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from mrn_jax.reward import losses, model
+from mrn_jax.reward.preferences import PreferenceDataset
+
+RewardTrainer = Callable[
+    [model.RewardLearnerState, PreferenceDataset, jax.Array],
+    tuple[model.RewardLearnerState, dict]]
+
+
+def _shuffled_prefix(key: jax.Array, count: jax.Array,
+                     capacity: int) -> jax.Array:
+  """(capacity,) int: a random permutation of [0, count), then the rest."""
+  u = jax.random.uniform(key, (capacity,))
+  u = jnp.where(jnp.arange(capacity) < count, u, 2.0)
+  return jnp.argsort(u)
+
+
+def _member_losses(params, obs0, action0, obs1, action1, label, mask):
+  """Per-member mean loss, correct counts; inputs have a leading member axis.
+
+  Args:
+    params: ensemble params (M, ...).
+    obs0 ... action1: (M, b, H, ·); label, mask: (M, b).
+
+  Returns:
+    (loss (M,), correct (M,)).
+  """
+  apply = jax.vmap(model.member_apply)
+  logits = losses.preference_logits(apply(params, obs0, action0),
+                                    apply(params, obs1, action1))
+  per_pair = losses.bradley_terry_loss(logits, label)
+  n = jnp.maximum(mask.sum(-1), 1.0)
+  loss = jnp.sum(jnp.where(mask, per_pair, 0.0), -1) / n
+  correct = jnp.sum(
+      jnp.where(mask, losses.preference_accuracy(logits, label), 0.0), -1)
+  return loss, correct
+
+
+def make_reward_trainer(optimizer: optax.GradientTransformation, *,
+                        max_epochs: int, batch_size: int = 128,
+                        stop_accuracy: float = 0.97) -> RewardTrainer:
+  """Builds ``train(state, dataset, key) -> (state, metrics)``, pure/jittable.
+
+  Args:
+    optimizer: the reward model's optimizer (the one ``state.opt_state`` was
+      made with and that ``meta_update`` gets).
+    max_epochs: ``reward_update`` (50 DMC, 10 or 20 Meta-world).
+    batch_size: minibatch size (128).
+    stop_accuracy: stop once the epoch's mean accuracy exceeds it (0.97).
+
+  Returns:
+    ``train``; its metrics: ``reward/loss`` (last epoch's mean loss over
+    minibatches and members), ``reward/accuracy`` (last epoch's mean training
+    accuracy), ``reward/member_accuracy`` (n_members,), ``reward/epochs``
+    (epochs run; 0 when the dataset is empty).
+  """
+
+  def summed_loss(params, *batch):
+    loss, correct = _member_losses(params, *batch)
+    return jnp.sum(loss), (loss, correct)
+
+  grad_fn = jax.grad(summed_loss, has_aux=True)
+
+  def train(state: model.RewardLearnerState, dataset: PreferenceDataset,
+            key: jax.Array):
+    members = model.ensemble_size(state.params)
+    capacity = dataset.capacity
+    count = dataset.count
+    n_batches = (count + batch_size - 1) // batch_size
+
+    def minibatch(b, carry):
+      params, opt_state, order, loss_sum, correct_sum = carry
+      position = b * batch_size + jnp.arange(batch_size)
+      mask = position < count
+      index = jnp.take(order, position, axis=1, mode="clip")  # (M, bs)
+      index = jnp.where(mask[None], index, 0)  # never an unused slot.
+      mask = jnp.broadcast_to(mask, (members, batch_size))
+      batch = (dataset.obs0[index], dataset.action0[index],
+               dataset.obs1[index], dataset.action1[index],
+               dataset.label[index], mask)
+      grads, (loss, correct) = grad_fn(params, *batch)
+      updates, opt_state = optimizer.update(grads, opt_state, params)
+      params = optax.apply_updates(params, updates)
+      return (params, opt_state, order, loss_sum + loss, correct_sum + correct)
+
+    def epoch(carry):
+      params, opt_state, key, n_epochs, _, _ = carry
+      key, shuffle_key = jax.random.split(key)
+      order = jax.vmap(_shuffled_prefix, in_axes=(0, None, None))(
+          jax.random.split(shuffle_key, members), count, capacity)
+      zeros = jnp.zeros((members,))
+      params, opt_state, _, loss_sum, correct_sum = jax.lax.fori_loop(
+          0, n_batches, minibatch, (params, opt_state, order, zeros, zeros))
+      accuracy = correct_sum / jnp.maximum(count, 1)
+      loss = loss_sum / jnp.maximum(n_batches, 1)
+      return params, opt_state, key, n_epochs + 1, loss, accuracy
+
+    def keep_going(carry):
+      n_epochs, accuracy = carry[3], carry[5]
+      return ((n_epochs < max_epochs) & (count > 0)
+              & ~(jnp.mean(accuracy) > stop_accuracy))
+
+    zeros = jnp.zeros((members,))
+    init = (state.params, state.opt_state, key, jnp.zeros((), jnp.int32),
+            zeros, zeros)
+    params, opt_state, _, n_epochs, loss, accuracy = jax.lax.while_loop(
+        keep_going, epoch, init)
+    metrics = {"reward/loss": jnp.mean(loss),
+               "reward/accuracy": jnp.mean(accuracy),
+               "reward/member_accuracy": accuracy,
+               "reward/epochs": n_epochs}
+    return state.replace(params=params, opt_state=opt_state), metrics
+
+  return train
