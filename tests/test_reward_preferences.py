@@ -1,0 +1,44 @@
+"""Preference dataset: masked append, ring wrap, most recent pairs."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mrn_jax import reward
+
+
+def batch(ids):
+  """Pairs whose every entry encodes the pair id (segment 1 = id + 0.5)."""
+  ids = jnp.asarray(ids, jnp.float32)
+  seg = lambda x, size: jnp.broadcast_to(x[:, None, None], (len(ids), 3, size))
+  return (seg(ids, 2), seg(ids, 1), seg(ids + 0.5, 2), seg(ids + 0.5, 1),
+          ids / 100.0)
+
+
+def test_append_recent_and_first_steps():
+  data = reward.init_preferences(5, 3, 2, 1)
+  append = jax.jit(reward.append_preferences)
+  data = append(data, *batch([1, 2, 3]), jnp.array([True, False, True]))
+  assert int(data.count) == 2 and int(data.total) == 2
+  np.testing.assert_array_equal(data.obs0[:2, 0, 0], [1, 3])  # 2 skipped
+  np.testing.assert_array_equal(data.label[2:], 0.0)  # untouched
+  index, valid = reward.recent_indices(data, 3)
+  np.testing.assert_array_equal(valid, [False, True, True])
+  np.testing.assert_array_equal(data.obs0[index[valid], 0, 0], [1, 3])
+
+  data = append(data, *batch([4, 5, 6, 7]), jnp.ones(4, bool))
+  assert int(data.count) == 5 and int(data.total) == 6  # wrapped once
+  np.testing.assert_array_equal(data.obs0[:, 0, 0], [7, 3, 4, 5, 6])
+  index, valid = reward.recent_indices(data, 3)
+  assert bool(valid.all())
+  first = reward.first_steps(data, index)
+  np.testing.assert_array_equal(first.obs0[:, 0], [5, 6, 7])
+  np.testing.assert_array_equal(first.obs1[:, 0], [5.5, 6.5, 7.5])
+  np.testing.assert_array_equal(first.action0[:, 0], [5, 6, 7])
+  np.testing.assert_allclose(first.label, [0.05, 0.06, 0.07])
+  assert first.obs0.shape == (3, 2) and first.action1.shape == (3, 1)
+
+  shuffled = reward.recent_first_steps(data, 3, jax.random.PRNGKey(0))
+  np.testing.assert_array_equal(np.sort(shuffled.obs0[:, 0]), [5, 6, 7])
+  # labels stay with their pairs under the shuffle
+  np.testing.assert_allclose(shuffled.label, shuffled.obs0[:, 0] / 100.0)
