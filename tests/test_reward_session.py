@@ -1,0 +1,48 @@
+"""A whole feedback session: select, label, store, train."""
+
+import jax
+import numpy as np
+
+from mrn_jax import reward
+
+ENVS, LENGTH, QUERIES, H = 2, 30, 8, 5
+
+
+def test_feedback_session_end_to_end():
+  key = jax.random.PRNGKey(0)
+
+  @jax.jit
+  def setup(key):
+    store = reward.init_episode_store(ENVS, LENGTH, 2, 1, max_episodes=4)
+    obs = jax.random.normal(key, (2 * LENGTH, ENVS, 2))
+    def step(s, o):  # true reward = obs[0]
+      return reward.add_step(s, o, o[:, :1] * 0.5, o[:, 0]), None
+    store = jax.lax.scan(step, store, obs)[0]
+    state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
+                                       depth=1)
+    return store, state, reward.init_preferences(64, H, 2, 1)
+
+  optimizer = reward.make_reward_optimizer()
+  store, state, prefs = setup(key)
+  session = jax.jit(reward.make_feedback_session(
+      reward.make_teacher("skip"),
+      reward.make_reward_trainer(optimizer, max_epochs=3),
+      feed_type=1, num_queries=QUERIES, segment_length=H))
+  first = session(state, prefs, store, key, True)
+  later = session(state, prefs, store, key, False)
+
+  margin = float(reward.recent_mean_return(store)) * H / LENGTH
+  for new_state, new_prefs, metrics in (first, later):
+    n = int(metrics["reward/labelled"])
+    assert int(new_prefs.count) == n
+    np.testing.assert_allclose(metrics["reward/margin"], margin, rtol=1e-5)
+    # stored pairs carry the teacher's labels of their own segments
+    r0 = new_prefs.obs0[:n, :, 0].sum(-1)
+    r1 = new_prefs.obs1[:n, :, 0].sum(-1)
+    np.testing.assert_array_equal(new_prefs.label[:n], r1 > r0)
+    assert np.all(np.maximum(r0, r1) >= 0.1 * margin - 1e-5)  # skip rule
+    assert 1 <= int(metrics["reward/epochs"]) <= 3
+    assert not np.allclose(jax.tree.leaves(new_state.params)[0],
+                           jax.tree.leaves(state.params)[0])
+  # the disagreement session asks other pairs than the uniform first one
+  assert not np.allclose(first[1].obs0[:2], later[1].obs0[:2])
