@@ -165,10 +165,11 @@ class PbRLPhases:
     pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
                                                   opt_state=opt_state))
     ts = ts.replace(sac=sac_state, buffer=buffer, pbrl=pbrl)
-    return ts, {**sac_metrics, **metrics, "meta/steps": 1.0}
+    return ts, {**sac_metrics, **metrics}
 
   def chunk_metrics(self, ts) -> dict:
     return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
+            "pbrl/labelled_pairs": ts.pbrl.prefs.count.astype(jnp.float32),
             "pbrl/reward_accuracy": ts.pbrl.accuracy,
             "pbrl/num_sessions": ts.pbrl.num_sessions.astype(jnp.float32)}
 

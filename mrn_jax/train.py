@@ -58,26 +58,30 @@ class TrainState:
 def switch_with_metrics(index, branches, *operands):
   """``lax.switch`` whose branches may return different metric keys.
 
-  Each branch returns ``(state, metrics)``; missing keys are filled with 0
-  so all branches agree on one output structure.
+  Each branch returns ``(state, metrics)``. Returns ``(state, metrics,
+  present)``: missing keys are filled with 0 and ``present[k]`` is 1 where
+  the taken branch produced ``k``, so means count only those iterations.
   """
   shapes = [jax.eval_shape(b, *operands)[1] for b in branches]
   keys = sorted(set().union(*[s.keys() for s in shapes]))
 
-  def full(branch):
+  def full(branch, produced):
     def run(*args):
       state, metrics = branch(*args)
-      return state, {k: jnp.asarray(metrics.get(k, 0.0), jnp.float32)
-                     for k in keys}
+      values = {k: jnp.asarray(metrics.get(k, 0.0), jnp.float32) for k in keys}
+      present = {k: jnp.float32(k in produced) for k in keys}
+      return state, values, present
     return run
 
-  return jax.lax.switch(index, [full(b) for b in branches], *operands)
+  return jax.lax.switch(
+      index, [full(b, set(s)) for b, s in zip(branches, shapes)], *operands)
 
 
-def masked_mean(metrics, mask):
-  """Means of stacked per-iteration metrics over iterations where mask=1."""
-  count = jnp.maximum(mask.sum(), 1.0)
-  return {k: (v * mask).sum() / count for k, v in metrics.items()}
+def present_mean(metrics, present):
+  """Means of stacked per-iteration metrics over the iterations that
+  produced them."""
+  return {k: (v * present[k]).sum() / jnp.maximum(present[k].sum(), 1.0)
+          for k, v in metrics.items()}
 
 
 class Trainer:
@@ -203,20 +207,22 @@ class Trainer:
       index = jnp.where(seeding, 0, 1)
     else:
       branches, index = self.pbrl.update_branches(ts)
-    ts, metrics = switch_with_metrics(index, branches, ts, key)
-    return ts, metrics, (index > 0).astype(jnp.float32)
+    ts, metrics, present = switch_with_metrics(index, branches, ts, key)
+    return ts, metrics, present, (index > 0).astype(jnp.float32)
 
   def _iteration(self, ts: TrainState, _):
     key, env_key, update_key = jax.random.split(ts.key, 3)
     ts = self._env_step(ts.replace(key=key), env_key)
-    ts, metrics, updated = self._update(ts, update_key)
+    ts, metrics, present, updated = self._update(ts, update_key)
     ts = ts.replace(env_steps=ts.env_steps + self.config.num_envs)
-    return ts, (metrics, updated)
+    return ts, (metrics, present, updated)
 
   def _chunk(self, ts: TrainState):
-    ts, (metrics, updated) = jax.lax.scan(self._iteration, ts, None,
-                                          length=self.iterations_per_chunk)
-    metrics = masked_mean(metrics, updated)
+    ts, (metrics, present, updated) = jax.lax.scan(
+        self._iteration, ts, None, length=self.iterations_per_chunk)
+    metrics = present_mean(metrics, present)
+    if "meta/outer_loss" in present:
+      metrics["meta/steps"] = present["meta/outer_loss"].sum()
     metrics["training/updates_fraction"] = updated.mean()
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
     if ts.pbrl is not None:

@@ -21,6 +21,7 @@ from ml_collections import config_dict
 # Meta-world) appends its module here.
 _FAMILY_MODULES = (
     "mrn_jax.envs.dmc",
+    "mrn_jax.envs.probe",
     "mrn_jax.envs.quadruped",
     "mrn_jax.envs.metaworld",
 )

@@ -32,9 +32,10 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
     margin_episodes: episodes averaged for the teacher margin (10).
 
   Returns:
-    ``session(reward_state, prefs, store, key, first) -> (reward_state, prefs,
-    metrics)``; ``first`` (bool, may be traced) forces uniform selection, as
-    for the first session of a run. Metrics: the trainer's plus
+    ``session(reward_state, prefs, store, key, first, budget_left) ->
+    (reward_state, prefs, metrics)``; ``first`` (bool, may be traced) forces
+    uniform selection, as for the first session of a run; ``budget_left``
+    (optional, may be traced) caps the pairs labelled. Metrics: the trainer's plus
     ``reward/labelled`` (pairs the teacher did not skip; charge these to the
     budget) and ``reward/margin``.
   """
@@ -42,7 +43,8 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
 
   def session(reward_state: RewardLearnerState,
               prefs: preferences.PreferenceDataset,
-              store: episodes.EpisodeStore, key: jax.Array, first=False):
+              store: episodes.EpisodeStore, key: jax.Array, first=False,
+              budget_left=None):
     select_key, teacher_key, train_key = jax.random.split(key, 3)
     uniform = episodes.sample_segment_pairs(store, select_key, num_queries,
                                             segment_length)
@@ -61,6 +63,8 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
         store.episode_length)
     label, valid = teacher(pairs.reward0, pairs.reward1, teacher_key,
                            teacher.thresholds(margin))
+    if budget_left is not None:  # never label more than the budget allows
+      valid = valid & (jnp.cumsum(valid) <= budget_left)
     prefs = preferences.append(prefs, pairs.obs0, pairs.action0, pairs.obs1,
                                pairs.action1, label, valid)
     reward_state, metrics = trainer(reward_state, prefs, train_key)
