@@ -11,17 +11,23 @@ from mrn_jax import reward
 
 
 def test_ensemble_shapes_and_mean():
-  params = reward.init_ensemble(jax.random.PRNGKey(0), 5, 2, n_members=3,
-                                hidden_size=8, depth=3)
+  @jax.jit
+  def run(key):
+    params = reward.init_ensemble(key, 5, 2, n_members=3, hidden_size=8,
+                                  depth=3)
+    obs, action = jnp.ones((4, 6, 5)), jnp.ones((4, 6, 2))
+    return (params, reward.ensemble_apply(params, obs, action),
+            reward.mean_reward(params, obs, action))
+
+  params, each, mean = run(jax.random.PRNGKey(0))
   assert len(params) == 4 and reward.ensemble_size(params) == 3
   assert params["dense_0"]["w"].shape == (3, 7, 8)
   assert params["dense_3"]["w"].shape == (3, 8, 1)
-  obs, action = jnp.ones((4, 6, 5)), jnp.ones((4, 6, 2))
-  each = reward.ensemble_apply(params, obs, action)
+  bound = 1 / np.sqrt(7)  # torch.nn.Linear init range
+  assert 0.8 * bound < float(np.abs(params["dense_0"]["w"]).max()) <= bound
   assert each.shape == (3, 4, 6)
   assert np.all(np.abs(each) < 1.0)  # tanh output
-  np.testing.assert_allclose(reward.mean_reward(params, obs, action),
-                             each.mean(0), rtol=1e-6)
+  np.testing.assert_allclose(mean, each.mean(0), rtol=1e-6)
   # Members are initialised independently, so they disagree.
   assert float(jnp.std(each, axis=0).max()) > 1e-3
 
@@ -65,9 +71,13 @@ def test_accuracy_convention():
 
 def test_learner_state_and_optimizer():
   opt = reward.make_reward_optimizer()
-  state = reward.init_reward_learner(jax.random.PRNGKey(0), 4, 2, opt,
-                                     hidden_size=8)
-  grads = jax.tree.map(jnp.ones_like, state.params)
-  updates, _ = opt.update(grads, state.opt_state, state.params)
+
+  @jax.jit
+  def first_update(key):
+    state = reward.init_reward_learner(key, 4, 2, opt, hidden_size=8)
+    grads = jax.tree.map(jnp.ones_like, state.params)
+    return opt.update(grads, state.opt_state, state.params)[0]
+
+  updates = first_update(jax.random.PRNGKey(0))
   # The first Adam step moves every weight by lr = 3e-4.
   np.testing.assert_allclose(updates["dense_0"]["w"], -3e-4, rtol=1e-3)

@@ -77,6 +77,8 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
     (epochs run; 0 when the dataset is empty).
   """
 
+  batch_size_max = batch_size
+
   def summed_loss(params, *batch):
     loss, correct = _member_losses(params, *batch)
     return jnp.sum(loss), (loss, correct)
@@ -87,6 +89,7 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
             key: jax.Array):
     members = model.ensemble_size(state.params)
     capacity = dataset.capacity
+    batch_size = min(batch_size_max, capacity)  # no padded rows if cap < 128
     count = dataset.count
     n_batches = (count + batch_size - 1) // batch_size
 
