@@ -46,3 +46,37 @@ def test_feedback_session_end_to_end():
                            jax.tree.leaves(state.params)[0])
   # the disagreement session asks other pairs than the uniform first one
   assert not np.allclose(first[1].obs0[:2], later[1].obs0[:2])
+
+
+def test_surf_session_labels_the_central_steps():
+  key = jax.random.PRNGKey(1)
+  optimizer = reward.make_reward_optimizer()
+  window, ratio = 2, 3
+  stored = H + 2 * window
+
+  @jax.jit
+  def run(key):
+    store = reward.init_episode_store(ENVS, LENGTH, 2, 1, max_episodes=4)
+    obs = jax.random.normal(key, (LENGTH, ENVS, 2))
+    store = jax.lax.scan(
+        lambda s, o: (reward.add_step(s, o, o[:, :1], o[:, 0]), None),
+        store, obs)[0]
+    state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
+                                       depth=1)
+    session = reward.make_surf_feedback_session(
+        reward.make_teacher("oracle"),
+        reward.make_surf_trainer(optimizer, batch_size=4, mu=2, window=window,
+                                 crop_range=2),
+        feed_type=0, num_queries=QUERIES, inv_label_ratio=ratio,
+        reward_update=2, segment_length=H, window=window, batch_size=4)
+    return session(state, reward.init_preferences(32, stored, 2, 1),
+                   reward.init_preferences(64, stored, 2, 1), store, key)
+
+  _, labelled, unlabelled, metrics = run(key)
+  assert int(labelled.count) == QUERIES
+  assert int(unlabelled.count) == QUERIES * ratio
+  assert labelled.obs0.shape[1] == stored
+  central = lambda x: x[:QUERIES, window:window + H, 0].sum(-1)
+  np.testing.assert_array_equal(labelled.label[:QUERIES],
+                                central(labelled.obs1) > central(labelled.obs0))
+  assert int(metrics["reward/iterations"]) == 2 * QUERIES // 4

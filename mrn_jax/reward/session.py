@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mrn_jax.reward import episodes, preferences, selection, teachers
+from mrn_jax.reward import episodes, preferences, selection, surf, teachers
 from mrn_jax.reward.model import RewardLearnerState
 from mrn_jax.reward.training import RewardTrainer
 
@@ -44,18 +44,8 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
               prefs: preferences.PreferenceDataset,
               store: episodes.EpisodeStore, key: jax.Array, first=False):
     select_key, teacher_key, train_key = jax.random.split(key, 3)
-    uniform = episodes.sample_segment_pairs(store, select_key, num_queries,
-                                            segment_length)
-    if feed_type == 0:
-      pairs = uniform
-    else:
-      pairs = jax.lax.cond(
-          jnp.asarray(first),
-          lambda: uniform,
-          lambda: selection.select_queries(
-              store, select_key, reward_state.params, feed_type=feed_type,
-              num_queries=num_queries, segment_length=segment_length,
-              large_batch=large_batch))
+    pairs = _select(store, select_key, reward_state.params, first, feed_type,
+                    num_queries, segment_length, large_batch)
     margin = teachers.segment_margin(
         episodes.recent_mean_return(store, margin_episodes), segment_length,
         store.episode_length)
@@ -67,5 +57,66 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
     metrics = dict(metrics, **{"reward/labelled": valid.sum(),
                                "reward/margin": margin})
     return reward_state, prefs, metrics
+
+  return session
+
+
+def _select(store, key, params, first, feed_type, num_queries, length,
+            large_batch):
+  """Uniform pairs if ``first`` (traced) or feed_type 0, else selected."""
+  uniform = lambda: episodes.sample_segment_pairs(store, key, num_queries,
+                                                  length)
+  if feed_type == 0:
+    return uniform()
+  return jax.lax.cond(
+      jnp.asarray(first), uniform,
+      lambda: selection.select_queries(
+          store, key, params, feed_type=feed_type, num_queries=num_queries,
+          segment_length=length, large_batch=large_batch))
+
+
+def make_surf_feedback_session(teacher: teachers.Teacher, trainer, *,
+                               feed_type: int, num_queries: int,
+                               inv_label_ratio: int, reward_update: int,
+                               segment_length: int = 50, window: int = 5,
+                               large_batch: int = 10, batch_size: int = 128,
+                               margin_episodes: int = 10):
+  """SURF's session: as :func:`make_feedback_session` on segments of
+  segment_length + 2·window steps (the teacher sees the central
+  ``segment_length``), plus ``num_queries × inv_label_ratio`` uniform
+  unlabelled pairs appended to ``unlabelled`` (a PreferenceDataset whose
+  labels are unused), then ceil(reward_update × count / batch_size)
+  iterations of ``trainer`` (from :func:`make_surf_trainer`).
+
+  Returns:
+    ``session(reward_state, labelled, unlabelled, store, key, first) ->
+    (reward_state, labelled, unlabelled, metrics)``.
+  """
+  feed_type = selection.validate_feed_type(feed_type)
+  stored = segment_length + 2 * window
+  num_unlabelled = num_queries * inv_label_ratio
+
+  def session(reward_state, labelled, unlabelled, store, key, first=False):
+    select_key, teacher_key, u_key, train_key = jax.random.split(key, 4)
+    pairs = _select(store, select_key, reward_state.params, first, feed_type,
+                    num_queries, stored, large_batch)
+    margin = teachers.segment_margin(
+        episodes.recent_mean_return(store, margin_episodes), segment_length,
+        store.episode_length)
+    label, valid = teacher(surf.central(pairs.reward0, window),
+                           surf.central(pairs.reward1, window), teacher_key,
+                           teacher.thresholds(margin))
+    labelled = preferences.append(labelled, pairs.obs0, pairs.action0,
+                                  pairs.obs1, pairs.action1, label, valid)
+    extra = episodes.sample_segment_pairs(store, u_key, num_unlabelled, stored)
+    unlabelled = preferences.append(
+        unlabelled, extra.obs0, extra.action0, extra.obs1, extra.action1,
+        jnp.zeros((num_unlabelled,)), jnp.ones((num_unlabelled,), bool))
+    num_iters = surf.surf_iterations(reward_update, labelled.count, batch_size)
+    reward_state, metrics = trainer(reward_state, labelled, unlabelled,
+                                    num_iters, train_key)
+    metrics = dict(metrics, **{"reward/labelled": valid.sum(),
+                               "reward/margin": margin})
+    return reward_state, labelled, unlabelled, metrics
 
   return session
