@@ -11,12 +11,15 @@ buffer chunks (entries ≥ ``count`` are never read into the result) keeps a
 running (k+1)-smallest list per batch state.
 
 Cost: per call B × count × (2d + 3) flops for the distance matmul (squared
-distances |x|² + |y|² − 2x·y, computed at HIGHEST matmul precision), plus a
-top-(k+1) over B × (chunk + k + 1) values per chunk; memory B × chunk floats.
-E.g. B = 1024, d = 24, count = 10,000 (the end of a 9,000-step unsupervised
-phase): ≈ 0.5 GFLOP, a few ms on one CPU core-pair; B-Pref's PyTorch code
-takes 0.31–0.67 s per step for the same job. The loop bound follows
-``count``, so early calls are cheaper.
+distances |x|² + |y|² − 2x·y at HIGHEST matmul precision, so TF32 on GPUs
+cannot spoil them), then a few memory passes over B × chunk values (mask,
+group minima, a top-(k+1) over those, a top-(k+1) over the k+1 best groups);
+memory O(B × chunk). The loop bound follows ``count``, so early calls are
+cheaper. Measured (``python -m mrn_jax.reward.benchmark``, 2-core CPU shared
+with other jobs, matmul at ~30 of its ~110 GFLOP/s): B = 1024, d = 24,
+count = 10,000 (the end of a 9,000-step unsupervised phase): 73–197 ms;
+B = 512: 60 ms; count = 100,000: 0.72 s. B-Pref's PyTorch code takes
+0.31–0.67 s per step for the same job on this kind of machine.
 """
 
 from __future__ import annotations

@@ -10,7 +10,11 @@ once the members' mean training accuracy of an epoch exceeds
 
 Cost per epoch: ceil(count / batch_size) steps of n_members × batch_size × 2 ×
 H forward/backward passes, plus one argsort of ``capacity`` keys per member
-(the shuffle), so keep ``capacity`` near the label budget.
+(the shuffle), so keep ``capacity`` near the label budget. With the paper's
+3 × 256 members and H = 50 a minibatch of 128 is ≈ 33 GFLOP (forward and
+backward), ≈ 0.3 s at this CPU's matmul floor: a walker session (100 labels,
+≤ 50 epochs) is ≤ 15–18 s; a hammer session at 10,000 labels costs about 79
+minibatches per epoch (tens of seconds per epoch on CPU, far less on a GPU).
 """
 
 from __future__ import annotations
