@@ -65,7 +65,8 @@ def update_running_stats(stats: RunningMeanStd,
   delta = batch_mean - stats.mean
   total = stats.count + n
   mean = stats.mean + delta * n / total
-  m2 = stats.var * stats.count + batch_var * n + delta**2 * stats.count * n / total
+  m2 = (stats.var * stats.count + batch_var * n
+        + delta**2 * stats.count * n / total)
   return RunningMeanStd(mean=mean, var=m2 / total, count=total)
 
 

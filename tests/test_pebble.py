@@ -1,7 +1,6 @@
 """PEBBLE's k-NN state-entropy reward against brute force numpy."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from mrn_jax import pebble

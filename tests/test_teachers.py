@@ -84,7 +84,8 @@ def test_skip_drops_low_return_pairs():
   # margin 10 -> thres_skip 1: pairs whose better segment sums below 1 go.
   sums0 = jnp.array([0.5, 2.0, 0.9, -3.0, 1.0])
   sums1 = jnp.array([0.2, 0.0, 0.95, 0.99, -1.0])
-  r0, r1 = sums0[:, None] * jnp.ones((1, 3)) / 3, sums1[:, None] * jnp.ones((1, 3)) / 3
+  r0 = sums0[:, None] * jnp.ones((1, 3)) / 3
+  r1 = sums1[:, None] * jnp.ones((1, 3)) / 3
   labels, valid = label(reward.make_teacher("skip"), r0, r1,
                         jax.random.PRNGKey(3), 10.0)
   np.testing.assert_array_equal(valid, [False, True, False, False, True])
@@ -99,7 +100,8 @@ def test_equal_gives_half_within_threshold():
   # margin 10 -> thres_equal 1.
   sums0 = jnp.array([0.0, 0.0, 5.0, 2.0])
   sums1 = jnp.array([0.9, 1.1, 4.5, -2.0])
-  r0, r1 = sums0[:, None] * jnp.ones((1, 2)) / 2, sums1[:, None] * jnp.ones((1, 2)) / 2
+  r0 = sums0[:, None] * jnp.ones((1, 2)) / 2
+  r1 = sums1[:, None] * jnp.ones((1, 2)) / 2
   labels, valid = label(reward.make_teacher("equal"), r0, r1,
                         jax.random.PRNGKey(4), 10.0)
   np.testing.assert_allclose(labels, [0.5, 1.0, 0.5, 0.0])

@@ -1,4 +1,7 @@
-"""RUNE's exploration bonus (REFERENCE §1): β_t · std over the ensemble of r̂."""
+"""RUNE's exploration bonus (REFERENCE §1): β_t · ensemble std of r̂.
+
+The std is the population one (ddof 0).
+"""
 
 from __future__ import annotations
 

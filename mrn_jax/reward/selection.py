@@ -29,11 +29,15 @@ def validate_feed_type(feed_type) -> int:
   if not isinstance(feed_type, bool) and feed_type in FEED_TYPES:
     return int(feed_type)
   valid = ", ".join(f"{code} ({name})" for code, name in FEED_TYPES.items())
-  raise ValueError(f"unknown feed_type {feed_type!r}; valid feed types: {valid}")
+  raise ValueError(
+      f"unknown feed_type {feed_type!r}; valid feed types: {valid}")
 
 
 def member_preference_probs(params: dict, pairs: SegmentPairs) -> jax.Array:
-  """(n_members, P): each member's P[σ1 ≻ σ0] = softmax([Σr̂(σ0), Σr̂(σ1)])_1."""
+  """(n_members, P): each member's P[σ1 ≻ σ0].
+
+  P = softmax([Σ_t r̂(σ0), Σ_t r̂(σ1)])_1 (eq. 1).
+  """
   sum0 = model.ensemble_apply(params, pairs.obs0, pairs.action0).sum(-1)
   sum1 = model.ensemble_apply(params, pairs.obs1, pairs.action1).sum(-1)
   return jax.nn.sigmoid(sum1 - sum0)
