@@ -1,7 +1,7 @@
 """Command-line entry: ``mrn-train --config <file>:<arg> --workdir <dir>``.
 
 With no arguments it runs the demo: a short MRN run with the oracle teacher on
-the tiny config, written to ``runs/demo``.
+a small cheetah_run config (``mrn.py:demo``), written to ``runs/demo``.
 
 Examples::
 
@@ -19,7 +19,7 @@ from absl import app, flags
 from ml_collections import config_flags
 
 _CONFIGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
-DEMO_CONFIG = os.path.join(_CONFIGS, "mrn.py") + ":tiny"
+DEMO_CONFIG = os.path.join(_CONFIGS, "mrn.py") + ":demo"
 
 _CONFIG = config_flags.DEFINE_config_file(
     "config", DEMO_CONFIG, "experiment config file (path:arg)",

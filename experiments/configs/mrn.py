@@ -1,6 +1,7 @@
 """Meta-Reward-Net: PEBBLE plus the bilevel meta step every N steps.
 
-Usage: ``--config experiments/configs/mrn.py:<task>`` or ``:tiny``.
+Usage: ``--config experiments/configs/mrn.py:<task>``, ``:<task>_cpu`` or
+``:tiny``.
 """
 
 from experiments.configs import pebble

@@ -1,6 +1,7 @@
 """SAC with the true reward (the paper's upper bound).
 
-Usage: ``--config experiments/configs/sac.py:<task>`` or ``:tiny``.
+Usage: ``--config experiments/configs/sac.py:<task>`` (paper values),
+``:<task>_cpu`` (CPU size) or ``:tiny``.
 """
 
 from experiments.configs import default, tasks
@@ -9,8 +10,7 @@ from experiments.configs import default, tasks
 def get_config(arg: str = "cheetah_run"):
   config = default.get_config()
   config.algo = "sac"
-  if arg == "tiny":
-    return tasks.tiny(config)
-  config = tasks.apply(config, arg)
-  config.num_seed_steps = 5000  # the pure SAC baseline's seed steps
+  config = tasks.select(config, arg)
+  if arg not in ("tiny", "demo"):
+    config.num_seed_steps = 5000  # the pure SAC baseline's seed steps
   return config

@@ -67,3 +67,50 @@ def tiny(config):
   config.unsup.reset_update = 10
   config.meta.num_meta_steps = 250
   return config
+
+
+def cpu(config, task: str):
+  """The paper's task settings at a CPU size: 256×2 networks, batch 256,
+  4 envs (one update per 4 env steps), 100k steps, 100 labels spent by 55k
+  steps (a session every 5000 steps)."""
+  apply(config, task)
+  config.sac.hidden_dim, config.sac.hidden_depth, config.batch_size = 256, 2, 256
+  config.num_envs = 4
+  config.num_train_steps = 100_000
+  config.replay_capacity = 100_000
+  config.eval_frequency = 10_000
+  config.reward.max_feedback = 100
+  config.reward.reward_batch = 10
+  config.reward.num_interact = 5000
+  return config
+
+
+def demo(config):
+  """The CLI's no-argument run: a few CPU minutes on cheetah_run, 50 labels."""
+  config.task = "cheetah_run"
+  config.num_envs = 4
+  config.num_train_steps = 20_000
+  config.num_seed_steps = 1000
+  config.unsup.num_unsup_steps = 3000
+  config.batch_size = 128
+  config.sac.hidden_dim, config.sac.hidden_depth = 128, 2
+  config.eval_frequency = 5000
+  config.num_eval_episodes = 4
+  config.reward.hidden_dim = 64
+  config.reward.max_feedback = 50
+  config.reward.reward_batch = 10
+  config.reward.num_interact = 2000
+  config.reward.reward_update = 20
+  config.meta.num_meta_steps = 1000
+  return config
+
+
+def select(config, arg: str):
+  """``tiny``, ``demo``, ``<task>`` (paper values) or ``<task>_cpu``."""
+  if arg == "tiny":
+    return tiny(config)
+  if arg == "demo":
+    return demo(config)
+  if arg.endswith("_cpu"):
+    return cpu(config, arg[:-len("_cpu")])
+  return apply(config, arg)
