@@ -99,8 +99,9 @@ def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096
             ) -> ReplayBuffer:
   """Recomputes ``buffer.reward`` with ``reward_fn(obs, action) -> (n,)``.
 
-  Runs over the whole capacity in chunks (``lax.map``) so memory stays
-  bounded; entries beyond ``size`` are relabelled too (they are never read).
+  Runs in chunks (``lax.map``) so memory stays bounded, and skips the chunks
+  that lie wholly beyond ``size`` (under ``lax.cond``), so the cost grows
+  with the stored transitions, not the capacity.
   """
   capacity = buffer.capacity
   chunk = min(chunk_size, capacity)
@@ -111,6 +112,12 @@ def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096
     return jnp.pad(x, [(0, pad)] + [(0, 0)] * (x.ndim - 1)).reshape(
         (num_chunks, chunk) + x.shape[1:])
 
-  rewards = jax.lax.map(lambda xs: reward_fn(*xs),
-                        (padded(buffer.obs), padded(buffer.action)))
+  def one(args):
+    start, obs, action, old = args
+    return jax.lax.cond(start < buffer.size, lambda: reward_fn(obs, action),
+                        lambda: old)
+
+  starts = jnp.arange(num_chunks) * chunk
+  rewards = jax.lax.map(one, (starts, padded(buffer.obs),
+                              padded(buffer.action), padded(buffer.reward)))
   return buffer.replace(reward=rewards.reshape(-1)[:capacity])

@@ -44,3 +44,14 @@ def test_relabel_overwrites_reward_in_chunks():
                               chunk_size=4)  # 3 chunks, the last padded
   np.testing.assert_allclose(relabelled.reward, 3.0 * np.arange(10))
   np.testing.assert_array_equal(relabelled.true_reward, buffer.true_reward)
+
+
+def test_relabel_skips_chunks_beyond_size():
+  buffer = _fill(replay.init(12, 1, 1), 0, 5)  # 5 stored of 12
+  relabelled = replay.relabel(buffer, lambda o, a: o[:, 0] + 100.0,
+                              chunk_size=4)
+  # Chunks 0 and 1 hold stored entries (the unused tail of chunk 1 has obs 0);
+  # chunk 2 lies wholly beyond size.
+  np.testing.assert_allclose(relabelled.reward[:8],
+                             [100, 101, 102, 103, 104, 100, 100, 100])
+  np.testing.assert_array_equal(relabelled.reward[8:], 0.0)  # never computed
