@@ -156,40 +156,47 @@ def bench_updates(results, repeats):
 
 
 # -- end to end --------------------------------------------------------------
-def train_configs(quick: bool):
+def train_configs():
   """(name, config) pairs timed end to end; same task and sizes for all."""
   from experiments.configs import mrn, pebble, sac
   out = []
   for name, module in (("sac", sac), ("pebble", pebble), ("mrn", mrn)):
     c = module.get_config("walker_walk")
     c.sac.hidden_dim, c.sac.hidden_depth, c.batch_size = 256, 2, 256
-    c.log_frequency = 200 if quick else 1000
-    c.num_train_steps = 100 * c.log_frequency
-    c.num_seed_steps = 0 if name == "sac" else c.log_frequency
-    c.unsup.num_unsup_steps = 0 if name == "sac" else c.log_frequency
-    c.reward.num_interact = c.log_frequency
-    c.meta.num_meta_steps = 200 if quick else 1000  # the paper's N (walker)
+    c.log_frequency = 1000  # one chunk = N = 1000 steps: one bilevel step
+    c.num_train_steps = 1_000_000  # the paper's replay capacity
+    c.num_seed_steps = 500
+    c.unsup.num_unsup_steps = 500
     c.eval_frequency = c.num_train_steps
     c.progress_bar = False
     out.append((f"{name}/walker_walk_256x2", c))
   return out
 
 
+STORED = 100_000  # transitions in the buffer while timing (relabel cost)
+
+
 def bench_train(results, quick: bool, repeats: int):
+  """Steady-state steps/s: past the seed/unsup phases and the first feedback
+  session, with ``STORED`` transitions in the buffer, so MRN's chunk holds
+  one bilevel step and one relabel of that many transitions."""
   from mrn_jax import train
-  for name, config in train_configs(quick):
+  for name, config in train_configs():
     trainer = train.Trainer(config)
     ts = trainer.init_state(jax.random.PRNGKey(0))
     start = time.perf_counter()
     compiled = trainer.train_chunk.lower(ts).compile()
     results[f"compile_s/{name}"] = time.perf_counter() - start
-    if trainer.pbrl is not None:  # past the seed/unsup phases, labels given
+    step = 0
+    while step <= config.num_seed_steps + config.unsup.num_unsup_steps:
+      if trainer.pbrl is not None:
+        ts, _ = trainer.pbrl.before_chunk(ts, step)
       ts, _ = compiled(ts)
-      ts, _ = trainer.pbrl.before_chunk(ts, config.log_frequency)
-      ts, _ = compiled(ts)
-      ts, _ = trainer.pbrl.before_chunk(ts, 2 * config.log_frequency)
+      step += config.log_frequency
+    ts = ts.replace(buffer=ts.buffer.replace(
+        size=jnp.maximum(ts.buffer.size, STORED)))
     times = []
-    for _ in range(repeats):
+    for _ in range(repeats if not quick else 2):
       start = time.perf_counter()
       ts, metrics = compiled(ts)
       jax.block_until_ready(metrics)
@@ -205,13 +212,22 @@ def bench_train(results, quick: bool, repeats: int):
       results[f"train_speed_vs_sac/{algo}"] = results[key] / base
 
 
+def bench_reward_parts(results, quick: bool):
+  import reward_parts  # benchmarks/reward_parts.py, beside this script
+  for name, (seconds, _) in reward_parts.collect(quick):
+    key = "reward_parts_ms/" + name.replace(" ", "_").replace("/", "per")
+    results[key] = 1e3 * seconds
+    print(f"  {name:55s}: {1e3 * seconds:9.2f} ms", flush=True)
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--quick", action="store_true",
                       help="fewer tasks, envs and repeats")
   parser.add_argument("--out", default="", help="write the JSON here")
-  parser.add_argument("--only", default="envs,updates,train",
-                      help="comma-separated subset of envs,updates,train")
+  parser.add_argument("--only", default="envs,updates,reward,train",
+                      help="comma-separated subset of envs,updates,reward,"
+                      "train")
   parser.add_argument("--tasks", default="", help="comma-separated env tasks")
   args = parser.parse_args(argv)
   from mrn_jax import envs
@@ -226,6 +242,8 @@ def main(argv=None):
     bench_envs(results, tasks, num_envs, 50 if args.quick else 100, repeats)
   if "updates" in parts:
     bench_updates(results, repeats)
+  if "reward" in parts:
+    bench_reward_parts(results, args.quick)
   if "train" in parts:
     bench_train(results, args.quick, repeats)
   print("\n| metric | value |\n|---|---|")

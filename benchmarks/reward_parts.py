@@ -1,6 +1,8 @@
 """Cost of the reward-side pieces at paper sizes; prints a table, writes JSON.
 
-    python -m mrn_jax.reward.benchmark [--out reward_bench.json] [--quick]
+    python benchmarks/reward_parts.py [--out reward_bench.json] [--quick]
+
+(``benchmarks/run.py`` includes these rows as ``reward_parts_ms/...``.)
 
 Times (after a first call that compiles, median of a few calls,
 block_until_ready):
@@ -88,33 +90,36 @@ def bench_store(num_envs, obs_size, action_size, steps=1000):
   return per_call / steps, compile_s
 
 
+def collect(quick: bool) -> list[tuple[str, tuple[float, float]]]:
+  """(name, (median seconds, first-call seconds)) rows."""
+  rows = [("knn B=1024 count=10k d=24", bench_knn(1024, 10_000)),
+          ("knn B=1024 count=10k d=24 in 1M-capacity buffer",
+           bench_knn(1024, 10_000, capacity=1_000_000))]
+  if not quick:
+    rows.append(("knn B=1024 count=100k d=24", bench_knn(1024, 100_000)))
+  rows += [("episode store add_step / env step, 16 envs, walker",
+            bench_store(16, 24, 6)),
+           ("select 10 of 100 (disagreement), walker",
+            bench_selection(10, 24, 6)),
+           ("train session: 100 labels, 50 epochs, walker",
+            bench_training(100, 24, 6, 50))]
+  if not quick:
+    rows.append(("train session: 10000 labels, 1 epoch (of 20), hammer",
+                 bench_training(10_000, 39, 4, 1)))
+  return rows
+
+
 def main():
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--out", default=None)
   parser.add_argument("--quick", action="store_true")
   args = parser.parse_args()
+  print(f"backend: {jax.default_backend()}, devices: {jax.devices()}")
   rows = []
-  def row(name, result):
-    seconds, compile_s = result
-    rows.append({"name": name, "seconds": seconds,
-                 "first_call_s": compile_s})
+  for name, (seconds, compile_s) in collect(args.quick):
+    rows.append({"name": name, "seconds": seconds, "first_call_s": compile_s})
     print(f"{name:<55} {seconds * 1e3:10.2f} ms   "
           f"(first call {compile_s:.1f} s)")
-
-  print(f"backend: {jax.default_backend()}, devices: {jax.devices()}")
-  row("knn B=1024 count=10k d=24", bench_knn(1024, 10_000))
-  row("knn B=1024 count=10k d=24 in 1M-capacity buffer",
-      bench_knn(1024, 10_000, capacity=1_000_000))
-  if not args.quick:
-    row("knn B=1024 count=100k d=24", bench_knn(1024, 100_000))
-  row("episode store add_step / env step, 16 envs, walker",
-      bench_store(16, 24, 6))
-  row("select 10 of 100 (disagreement), walker", bench_selection(10, 24, 6))
-  row("train session: 100 labels, 50 epochs, walker",
-      bench_training(100, 24, 6, 50))
-  if not args.quick:
-    row("train session: 10000 labels, 1 epoch (of 20), hammer",
-        bench_training(10_000, 39, 4, 1))
   if args.out:
     with open(args.out, "w") as f:
       json.dump({"backend": jax.default_backend(), "rows": rows}, f, indent=1)
