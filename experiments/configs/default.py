@@ -22,7 +22,7 @@ def get_config():
   c.eval_frequency = 10_000  # env steps between evaluations
   c.num_eval_episodes = 10  # parallel deterministic evaluation episodes
   c.log_frequency = 1000  # env steps per jitted chunk and per log row
-  c.checkpoint_frequency = 0  # env steps between checkpoints; 0: only at the end
+  c.checkpoint_frequency = 10_000  # env steps between checkpoints (resume after a crash); 0: only at the end
   c.progress_bar = True  # show a tqdm bar with steps/s and the last evaluation
 
   c.sac = config_dict.ConfigDict()
