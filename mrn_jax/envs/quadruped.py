@@ -174,7 +174,10 @@ class Move(mjx_env.MjxEnv):
 
   def reset(self, rng: jax.Array) -> mjx_env.State:
     quat = jax.random.normal(rng, (4,))
-    quat = quat / jnp.linalg.norm(quat)
+    return self.reset_with_orientation(quat / jnp.linalg.norm(quat))
+
+  def reset_with_orientation(self, quat: jax.Array) -> mjx_env.State:
+    """Episode start with the given root quaternion (w, x, y, z)."""
     qpos = jnp.zeros(self._mj_model.nq).at[3:7].set(quat)
     data = mjx_env.make_data(self._mj_model, qpos=qpos,
                              impl=self._mjx_model.impl.value,
@@ -184,7 +187,13 @@ class Move(mjx_env.MjxEnv):
     depth = -self._lowest_point(data)  # root z = 0: how far below the floor
     height = (jnp.floor(depth / _HEIGHT_STEP) + 1) * _HEIGHT_STEP
     data = data.replace(qpos=data.qpos.at[2].set(height))
-    data = mjx.forward(self._mjx_model, data)
+    # Kinematics only, not mjx.forward: the body starts at rest, out of
+    # contact, with zero activations and every hinge at zero (inside its range,
+    # coupling equalities and actuator lengths exactly satisfied), so it is in
+    # free fall with no internal forces and every sensor reads exactly what the
+    # fresh data holds, zero (velocimeter, gyro, accelerometer, toe
+    # force/torque). Skipping forward halves what reset compiles.
+    data = mjx.kinematics(self._mjx_model, data)
     metrics = {"reward/upright": jnp.zeros(()), "reward/move": jnp.zeros(()),
                "torso_velocity_x": jnp.zeros(())}
     return mjx_env.State(data, self._get_obs(data), jnp.zeros(()),
@@ -194,14 +203,23 @@ class Move(mjx_env.MjxEnv):
     if self._config.normalize_action:
       action = self._ctrl_center + self._ctrl_half_range * action
     data = mjx_env.step(self._mjx_model, state.data, action, self.n_substeps)
+    reward, metrics = self.reward(data)
+    done = jnp.isnan(data.qpos).any() | jnp.isnan(data.qvel).any()
+    return mjx_env.State(data, self._get_obs(data), reward,
+                         done.astype(jnp.float32), metrics, state.info)
+
+  def reward(self, data: mjx.Data) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """DM Control ``Move.get_reward``: upright × move, and its terms."""
     upright = upright_reward(self.torso_upright(data))
     forward_velocity = data.sensordata[self._velocimeter][0]
     move = move_reward(forward_velocity, self._desired_speed)
-    done = jnp.isnan(data.qpos).any() | jnp.isnan(data.qvel).any()
     metrics = {"reward/upright": upright, "reward/move": move,
                "torso_velocity_x": forward_velocity}
-    return mjx_env.State(data, self._get_obs(data), upright * move,
-                         done.astype(jnp.float32), metrics, state.info)
+    return upright * move, metrics
+
+  @property
+  def desired_speed(self) -> float:
+    return self._desired_speed
 
   def torso_upright(self, data: mjx.Data) -> jax.Array:
     """Torso z-axis · world z-axis (DM Control ``Physics.torso_upright``)."""
