@@ -172,14 +172,17 @@ def test_reward_at_hand_built_states(name, quat, velocity, expected):
 def test_reset_height_is_dm_controls_non_contacting_height(
     batched, walk, reset_with_orientation):
   # Upright, hinges at zero: toe bottoms are 0.11 - 0.25 - 0.3 - 0.08 = -0.52
-  # below the root, so the first clear 1 cm step is 0.53.
+  # below the root, so the toes just touch at 0.52 (DM Control's loop stops
+  # there too); on its back the ellipsoid's 0.2 m half-height sets it.
   upright = reset_with_orientation(jnp.array([1.0, 0.0, 0.0, 0.0]))
-  assert float(upright.data.qpos[2]) == pytest.approx(0.53, abs=1e-5)
+  assert float(upright.data.qpos[2]) == pytest.approx(0.52, abs=1e-5)
+  on_back = reset_with_orientation(jnp.array([0.0, 1.0, 0.0, 0.0]))
+  assert float(on_back.data.qpos[2]) == pytest.approx(0.20, abs=1e-5)
   assert float(walk.torso_upright(upright.data)) == pytest.approx(1.0)
   # The batched reset's random orientations: unit quaternions, not upright,
   # hinges at zero; native MuJoCo sees no contact, and the lowest point of
-  # the colliders and the ellipsoid torso is within one 1 cm step above the
-  # floor.
+  # the colliders and the ellipsoid torso is at most one 1 cm step above
+  # the floor.
   _, _, state = batched
   quats = np.asarray(state.data.qpos[:, 3:7])
   assert np.allclose(np.linalg.norm(quats, axis=1), 1.0)
@@ -192,7 +195,7 @@ def test_reset_height_is_dm_controls_non_contacting_height(
     assert d.ncon == 0
     data_i = jax.tree.map(lambda x, i=i: x[i], state.data)
     lowest = float(walk._lowest_point(data_i))  # pylint: disable=protected-access
-    assert 0.0 < lowest <= 0.01 + 1e-6
+    assert -1e-4 <= lowest <= 0.01 + 1e-6
 
 
 def test_standing_still_with_zero_action_stays_upright(

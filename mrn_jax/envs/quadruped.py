@@ -42,8 +42,18 @@ Actions: 12 values in [−1, 1], mapped affinely onto each actuator's
 Reset (``Move.initialize_episode``): hinges at zero, a uniformly random root
 orientation (a normalised 4-d Gaussian), and the root height DM Control's
 ``_find_non_contacting_height`` would pick: the first multiple of 1 cm at
-which no collider (nor the ellipsoid torso) touches the floor, computed in
+which no collider (nor the ellipsoid torso) is below the floor, computed in
 closed form from one kinematics pass, so it is jittable.
+
+Checked against DM Control's ``quadruped.xml`` compiled by MuJoCo (walk/run
+edits applied): identical body masses (total 107.118 kg; torso 67.858),
+inertias, body positions (link lengths 0.3195, 0.3536, 0.3 m), joint axes,
+ranges, damping and armature, tendons, equalities, actuator gain/bias/gear/
+ctrlrange/filter, and sensor order; in native MuJoCo both models settle upright
+at the same torso height (0.4538 m with zero control, 0.4827 m with the
+centred control), and 2 s zero-action drops from six orientations end in the
+same height and uprightness in DM Control's model, ours natively, and ours in
+MJX.
 
 ``done`` is 1 only if the physics produced NaNs (DM Control would raise a
 PhysicsError there); the time limit comes from the registry's wrapper.
@@ -91,7 +101,7 @@ def default_config() -> config_dict.ConfigDict:
       action_repeat=1,
       normalize_action=True,
       impl=registry.default_impl(),
-      naconmax=64 * 1024,  # Warp only: contacts across all worlds.
+      naconmax=32 * 8192,  # Warp only: all worlds (<= 30 contacts each).
       njmax=192,  # Warp only: constraint rows per world.
   )
 
@@ -185,7 +195,10 @@ class Move(mjx_env.MjxEnv):
                              njmax=self._config.njmax)
     data = mjx.kinematics(self._mjx_model, data)
     depth = -self._lowest_point(data)  # root z = 0: how far below the floor
-    height = (jnp.floor(depth / _HEIGHT_STEP) + 1) * _HEIGHT_STEP
+    # The first 1 cm step at which the lowest point is at or above the floor;
+    # the 1e-3-step slack absorbs float32 rounding so that exact grid cases
+    # land where DM Control's float64 loop does (upright: 0.52 m).
+    height = jnp.ceil(depth / _HEIGHT_STEP - 1e-3) * _HEIGHT_STEP
     data = data.replace(qpos=data.qpos.at[2].set(height))
     # Kinematics only, not mjx.forward: the body starts at rest, out of
     # contact, with zero activations and every hinge at zero (inside its range,
