@@ -193,6 +193,16 @@ def test_reset_height_is_dm_controls_non_contacting_height(
     d.qpos[:] = np.asarray(state.data.qpos[i])
     mujoco.mj_forward(walk.mj_model, d)
     assert d.ncon == 0
+    # Reset skips mjx.forward: its observation must equal the one built from
+    # a full native forward pass (sensors of a body at rest in free fall).
+    sensor = lambda name: d.sensor(name).data  # pylint: disable=cell-var-from-loop
+    toes = ("front_left", "front_right", "back_right", "back_left")
+    native_obs = np.concatenate(
+        [d.qpos[7:], d.qvel[6:], d.act, sensor("velocimeter"), d.xmat[1][8:],
+         sensor("imu_accel"), sensor("imu_gyro")] +
+        [np.arcsinh(sensor(f"{kind}_toe_{t}"))
+         for kind in ("force", "torque") for t in toes])
+    np.testing.assert_allclose(state.obs[i], native_obs, atol=1e-4)
     data_i = jax.tree.map(lambda x, i=i: x[i], state.data)
     lowest = float(walk._lowest_point(data_i))  # pylint: disable=protected-access
     assert -1e-4 <= lowest <= 0.01 + 1e-6
