@@ -1,0 +1,87 @@
+"""Learning curves and a results table from run directories.
+
+Usage::
+
+  python experiments/plot.py RUN_DIR [RUN_DIR ...] [--out curves.png]
+      [--metric eval/episode_return] [--min_step 0]
+
+Runs are grouped by ``algo`` and ``task`` from each ``config.json``; the
+table prints, per group, the mean ± std over runs of the metric at the last
+step that every run of the group reached, and the plot shows the mean curve
+with a ±std band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import json
+import os
+
+import numpy as np
+
+
+def load_run(workdir: str, metric: str):
+  """(algo, task, seed, steps, values) of one run directory."""
+  with open(os.path.join(workdir, "config.json")) as f:
+    config = json.load(f)
+  steps, values = [], []
+  with open(os.path.join(workdir, "metrics.csv")) as f:
+    for row in csv.DictReader(f):
+      if row.get(metric):
+        steps.append(int(row["step"]))
+        values.append(float(row[metric]))
+  return config["algo"], config["task"], config["seed"], np.array(steps), \
+      np.array(values)
+
+
+def summarise(runs, metric: str):
+  """{(algo, task): (common steps, (n_runs, n_steps) values, seeds)}."""
+  groups = collections.defaultdict(list)
+  for algo, task, seed, steps, values in runs:
+    groups[(algo, task)].append((seed, steps, values))
+  out = {}
+  for key, members in groups.items():
+    common = sorted(set.intersection(*[set(s.tolist()) for _, s, _ in members]))
+    table = np.array([[v[list(s).index(c)] for c in common]
+                      for _, s, v in members])
+    out[key] = (np.array(common), table, [m[0] for m in members])
+  return out
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("runs", nargs="+")
+  parser.add_argument("--metric", default="eval/episode_return")
+  parser.add_argument("--out", default="")
+  args = parser.parse_args(argv)
+  runs = [load_run(r, args.metric) for r in args.runs]
+  groups = summarise(runs, args.metric)
+  print(f"| algo | task | seeds | last common step | {args.metric} mean ± std |")
+  print("|---|---|---|---|---|")
+  for (algo, task), (steps, table, seeds) in sorted(groups.items()):
+    if len(steps) == 0:
+      continue
+    last = table[:, -1]
+    print(f"| {algo} | {task} | {len(seeds)} | {steps[-1]} | "
+          f"{last.mean():.1f} ± {last.std():.1f} |")
+  if args.out:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (algo, task), (steps, table, seeds) in sorted(groups.items()):
+      mean, std = table.mean(0), table.std(0)
+      ax.plot(steps, mean, label=f"{algo} {task} ({len(seeds)} seeds)")
+      ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(args.metric)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+  main()
