@@ -56,7 +56,12 @@ def main(argv=None):
   parser.add_argument("--metric", default="eval/episode_return")
   parser.add_argument("--out", default="")
   args = parser.parse_args(argv)
-  runs = [load_run(r, args.metric) for r in args.runs]
+  runs = []
+  for r in args.runs:
+    if not os.path.exists(os.path.join(r, "metrics.csv")):
+      print(f"skipping {r}: no metrics.csv yet")
+      continue
+    runs.append(load_run(r, args.metric))
   groups = summarise(runs, args.metric)
   print(f"| algo | task | seeds | last common step | {args.metric} mean ± std |")
   print("|---|---|---|---|---|")
