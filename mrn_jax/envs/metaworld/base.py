@@ -1,0 +1,310 @@
+"""Sawyer base for the Meta-world tasks on MJX (``sawyer_xyz_env.py``).
+
+A task subclasses :class:`SawyerEnv` and provides
+
+* ``task_model()`` -> :class:`scene.TaskModel` (its bodies and contact pairs),
+* class attributes ``HAND_INIT_POS``, ``TASK_LOW``/``TASK_HIGH`` (the range of
+  Meta-world's ``rand_vec``, ``_random_reset_space``), ``GOAL_LOW``/
+  ``GOAL_HIGH`` (``goal_space``, the obs clip of the goal slice) and
+  ``MOVABLE_BODY`` (the body whose ``model.body_pos`` Meta-world overwrites
+  with the task vector at reset, or ``None``),
+* ``_reset_objects(model, data, task_vector) -> (data, task_info)``: place the
+  objects (qpos/qvel) and return the task's constants (``target_pos`` etc.),
+* ``_object_obs(data) -> (14,)``: the obs object block ``[4:18]``,
+* ``_reward(obs, data, info, action) -> (reward, success, terms)``.
+
+Facts reproduced (METAWORLD.md): action ``a[:3]`` clipped to [-1, 1], times
+1/100, added to ``mocap_pos`` and clipped to the mocap bounds
+(-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper ``ctrl = [a3, -a3]``; frame_skip 5
+at 2.5 ms; the hand reset (``hand_reset_iterations`` x (mocap at
+``HAND_INIT_POS``, gripper open ``[-1, 1]``, 5 substeps)), then
+``init_tcp = tcp_center``; the 39-dim observation ``[hand xpos, gripper
+opening, 14 object slots, previous [0:18], goal]`` clipped to
+``sawyer_observation_space`` before the reward; goal zeroed unless
+``goal_observable``.
+
+The task vector is drawn in :meth:`SawyerEnv.reset` and applied by the public
+:meth:`SawyerEnv.reset_to_task`, so a run can be replayed from its vector.
+Where ``MOVABLE_BODY`` is set, its position lives in ``info["body_pos"]`` and
+is written into the MJX model inside every step (the batched model differs
+per env only in that field).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from ml_collections import config_dict
+from mujoco import mjx
+from mujoco_playground._src import mjx_env
+
+from mrn_jax.envs import registry
+from mrn_jax.envs.metaworld import scene
+
+ACTION_SCALE = 1.0 / 100.0
+MOCAP_LOW = (-0.5, 0.40, 0.05)
+MOCAP_HIGH = (0.5, 1.0, 0.5)
+# SawyerXYZEnv._HAND_SPACE: obs clip bounds of the hand slices.
+HAND_SPACE_LOW = (-0.525, 0.348, -0.0525)
+HAND_SPACE_HIGH = (0.525, 1.025, 0.7)
+OBS_SIZE = 39
+# Gripper opening normaliser: claws are ~0.1 m apart when open.
+GRIPPER_OPEN_DISTANCE = 0.1
+
+
+def default_config() -> config_dict.ConfigDict:
+  """Config shared by every Meta-world task (override per task as needed)."""
+  return config_dict.create(
+      ctrl_dt=0.0125,  # frame_skip 5 x 2.5 ms
+      sim_dt=0.0025,
+      episode_length=500,  # max_path_length; the EpisodeWrapper truncates
+      action_repeat=1,
+      impl=registry.default_impl(),
+      goal_observable=False,  # the paper's setting: obs[36:39] = 0
+      hand_reset_iterations=50,  # Meta-world's _reset_hand(steps=50)
+      hand_mass=1.0,
+      hand_damping=0.0,
+      solver_iterations=4,
+      solver_ls_iterations=8,
+      naconmax=None,
+      njmax=None,
+  )
+
+
+def mat_to_quat_xyzw(m):
+  """scipy ``Rotation.from_matrix(m).as_quat()``: (x, y, z, w), scipy's sign.
+
+  Same largest-of-four choice as scipy (``argmax([m00, m11, m22, trace])``),
+  no sign canonicalisation, so door-open and sweep-into read the quaternion
+  Meta-world reports.
+  """
+  trace = m[0, 0] + m[1, 1] + m[2, 2]
+  candidates = jnp.stack([
+      jnp.array([1.0 + m[0, 0] - m[1, 1] - m[2, 2], m[1, 0] + m[0, 1],
+                 m[2, 0] + m[0, 2], m[2, 1] - m[1, 2]]),
+      jnp.array([m[0, 1] + m[1, 0], 1.0 + m[1, 1] - m[2, 2] - m[0, 0],
+                 m[2, 1] + m[1, 2], m[0, 2] - m[2, 0]]),
+      jnp.array([m[0, 2] + m[2, 0], m[1, 2] + m[2, 1],
+                 1.0 + m[2, 2] - m[0, 0] - m[1, 1], m[1, 0] - m[0, 1]]),
+      jnp.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1],
+                 1.0 + trace]),
+  ])
+  choice = jnp.argmax(jnp.array([m[0, 0], m[1, 1], m[2, 2], trace]))
+  q = candidates[choice]
+  return q / jnp.linalg.norm(q)
+
+
+class SawyerEnv(mjx_env.MjxEnv):
+  """Meta-world Sawyer base: mocap-driven hand, 39-dim obs, true reward."""
+
+  HAND_INIT_POS: tuple[float, float, float] = (0.0, 0.6, 0.2)
+  TASK_LOW: tuple[float, ...] = ()
+  TASK_HIGH: tuple[float, ...] = ()
+  GOAL_LOW: tuple[float, float, float] = MOCAP_LOW
+  GOAL_HIGH: tuple[float, float, float] = MOCAP_HIGH
+  MOVABLE_BODY: str | None = None
+
+  def __init__(self, config: config_dict.ConfigDict,
+               config_overrides: dict[str, Any] | None = None):
+    super().__init__(config, config_overrides)
+    self._xml = scene.compose_xml(
+        self.task_model(), hand_mass=float(self._config.hand_mass),
+        hand_damping=float(self._config.hand_damping),
+        iterations=int(self._config.solver_iterations),
+        ls_iterations=int(self._config.solver_ls_iterations))
+    self._mj_model = mujoco.MjModel.from_xml_string(self._xml)
+    self._mj_model.opt.timestep = self.sim_dt
+    self._mjx_model = mjx.put_model(self._mj_model, impl=self._config.impl)
+    m = self._mj_model
+    self._hand_body = m.body("hand").id
+    self._rightclaw_body = m.body("rightclaw").id
+    self._leftclaw_body = m.body("leftclaw").id
+    self._right_ee_site = m.site("rightEndEffector").id
+    self._left_ee_site = m.site("leftEndEffector").id
+    hand_qadr = [m.jnt_qposadr[m.joint(n).id] for n in ("hand_x", "hand_y",
+                                                        "hand_z")]
+    if hand_qadr != [0, 1, 2]:
+      raise ValueError("the hand slides must be the first three joints")
+    self._movable_body = (None if self.MOVABLE_BODY is None
+                          else m.body(self.MOVABLE_BODY).id)
+    self._obs_low, self._obs_high = self._observation_bounds()
+
+  # ----- task hooks -------------------------------------------------------
+  @classmethod
+  def task_model(cls) -> scene.TaskModel:
+    raise NotImplementedError
+
+  def _reset_objects(self, model: mjx.Model, data: mjx.Data,
+                     task_vector: jax.Array) -> tuple[mjx.Data, dict]:
+    raise NotImplementedError
+
+  def _object_obs(self, data: mjx.Data) -> jax.Array:
+    raise NotImplementedError
+
+  def _reward(self, obs: jax.Array, data: mjx.Data, info: dict,
+              action: jax.Array) -> tuple[jax.Array, jax.Array, dict]:
+    raise NotImplementedError
+
+  def _movable_body_pos(self, task_vector: jax.Array) -> jax.Array:
+    """Position of ``MOVABLE_BODY`` for a task vector (default: its xyz)."""
+    return task_vector[:3]
+
+  # ----- helpers tasks use ------------------------------------------------
+  def tcp_center(self, data: mjx.Data) -> jax.Array:
+    """Mean of sites rightEndEffector and leftEndEffector."""
+    return 0.5 * (data.site_xpos[self._right_ee_site] +
+                  data.site_xpos[self._left_ee_site])
+
+  def body_pos(self, data: mjx.Data, name: str) -> jax.Array:
+    """``data.body(name).xpos`` (what Meta-world's ``get_body_com`` reads)."""
+    return data.xpos[self._mj_model.body(name).id]
+
+  def body_quat(self, data: mjx.Data, name: str) -> jax.Array:
+    """``data.body(name).xquat`` (w, x, y, z)."""
+    return data.xquat[self._mj_model.body(name).id]
+
+  def site_pos(self, data: mjx.Data, name: str) -> jax.Array:
+    return data.site_xpos[self._mj_model.site(name).id]
+
+  def geom_pos(self, data: mjx.Data, name: str) -> jax.Array:
+    return data.geom_xpos[self._mj_model.geom(name).id]
+
+  def geom_xmat(self, data: mjx.Data, name: str) -> jax.Array:
+    return data.geom_xmat[self._mj_model.geom(name).id]
+
+  def qpos_adr(self, joint: str) -> int:
+    return int(self._mj_model.jnt_qposadr[self._mj_model.joint(joint).id])
+
+  def qvel_adr(self, joint: str) -> int:
+    return int(self._mj_model.jnt_dofadr[self._mj_model.joint(joint).id])
+
+  def model_for(self, info: dict) -> mjx.Model:
+    """The MJX model of one env: ``MOVABLE_BODY`` placed at its position."""
+    if self._movable_body is None:
+      return self._mjx_model
+    body_pos = self._mjx_model.body_pos.at[self._movable_body].set(
+        info["body_pos"])
+    return self._mjx_model.replace(body_pos=body_pos)
+
+  # ----- observation ------------------------------------------------------
+  def _observation_bounds(self):
+    inf = jnp.inf
+    goal_low = jnp.asarray(self.GOAL_LOW if self._config.goal_observable
+                           else (0.0, 0.0, 0.0))
+    goal_high = jnp.asarray(self.GOAL_HIGH if self._config.goal_observable
+                            else (0.0, 0.0, 0.0))
+    frame_low = jnp.concatenate([jnp.asarray(HAND_SPACE_LOW), jnp.array([-1.0]),
+                                 jnp.full(14, -inf)])
+    frame_high = jnp.concatenate([jnp.asarray(HAND_SPACE_HIGH),
+                                  jnp.array([1.0]), jnp.full(14, inf)])
+    return (jnp.concatenate([frame_low, frame_low, goal_low]),
+            jnp.concatenate([frame_high, frame_high, goal_high]))
+
+  def current_frame(self, data: mjx.Data) -> jax.Array:
+    """``_get_curr_obs_combined_no_goal``: the 18-dim current frame."""
+    hand = data.xpos[self._hand_body]
+    claws = (data.xpos[self._rightclaw_body] - data.xpos[self._leftclaw_body])
+    opening = jnp.clip(jnp.linalg.norm(claws) / GRIPPER_OPEN_DISTANCE, 0.0, 1.0)
+    return jnp.concatenate([hand, opening[None], self._object_obs(data)])
+
+  def observation(self, frame, prev_frame, target_pos) -> jax.Array:
+    """39-dim obs ``[frame, prev_frame, goal]`` clipped to the obs space."""
+    obs = jnp.concatenate([frame, prev_frame, target_pos])
+    return jnp.clip(obs, self._obs_low, self._obs_high)
+
+  # ----- reset / step -----------------------------------------------------
+  def sample_task_vector(self, rng: jax.Array) -> jax.Array:
+    """Meta-world's ``rand_vec ~ U(TASK_LOW, TASK_HIGH)``."""
+    low, high = jnp.asarray(self.TASK_LOW), jnp.asarray(self.TASK_HIGH)
+    return jax.random.uniform(rng, low.shape, minval=low, maxval=high)
+
+  def reset(self, rng: jax.Array) -> mjx_env.State:
+    rng, task_rng = jax.random.split(rng)
+    return self.reset_to_task(rng, self.sample_task_vector(task_rng))
+
+  def reset_to_task(self, rng: jax.Array,
+                    task_vector: jax.Array) -> mjx_env.State:
+    """Resets with a given task vector (the original's ``rand_vec``)."""
+    task_vector = jnp.asarray(task_vector, jnp.float32)
+    info = {"rng": rng, "task_vector": task_vector}
+    if self._movable_body is not None:
+      info["body_pos"] = self._movable_body_pos(task_vector)
+    model = self.model_for(info)
+    hand_init = jnp.asarray(self.HAND_INIT_POS, jnp.float32)
+    qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+    qpos = qpos.at[:3].set(hand_init - jnp.asarray(scene.HAND_ORIGIN))
+    data = mjx_env.make_data(
+        self._mj_model, qpos=qpos, ctrl=jnp.array([-1.0, 1.0]),
+        mocap_pos=hand_init, mocap_quat=jnp.asarray(scene.HAND_QUAT),
+        impl=self._config.impl, naconmax=self._config.naconmax,
+        njmax=self._config.njmax)
+    data = mjx.forward(model, data)
+    data = self._reset_hand(model, data)
+    info["init_tcp"] = self.tcp_center(data)
+    data, task_info = self._reset_objects(model, data, task_vector)
+    info.update(task_info)
+    frame = self.current_frame(data)
+    obs = self.observation(frame, frame, info["target_pos"])
+    _, success, terms = self._reward(obs, data, info, jnp.zeros(4))
+    metrics = dict(terms, success=jnp.zeros_like(success))
+    return mjx_env.State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics,
+                         info)
+
+  def _reset_hand(self, model: mjx.Model, data: mjx.Data) -> mjx.Data:
+    """``_reset_hand``: mocap held at HAND_INIT_POS, gripper open [-1, 1]."""
+    n = int(self._config.hand_reset_iterations) * self.n_substeps
+    if n == 0:
+      return data
+    data = data.replace(ctrl=jnp.array([-1.0, 1.0]))
+
+    def substep(d, _):
+      return mjx.step(model, d), None
+
+    data, _ = jax.lax.scan(substep, data, None, length=n)
+    return data
+
+  def step(self, state: mjx_env.State, action: jax.Array) -> mjx_env.State:
+    model = self.model_for(state.info)
+    data = state.data
+    delta = jnp.clip(action[:3], -1.0, 1.0) * ACTION_SCALE
+    mocap_pos = jnp.clip(data.mocap_pos + delta[None], jnp.asarray(MOCAP_LOW),
+                         jnp.asarray(MOCAP_HIGH))
+    data = data.replace(mocap_pos=mocap_pos,
+                        mocap_quat=jnp.asarray(scene.HAND_QUAT)[None])
+    grip = jnp.clip(action[3], -1.0, 1.0)  # MuJoCo clamps ctrl (ctrllimited)
+    data = mjx_env.step(model, data, jnp.stack([grip, -grip]),
+                        self.n_substeps)
+    frame = self.current_frame(data)
+    obs = self.observation(frame, state.obs[:18], state.info["target_pos"])
+    reward, success, terms = self._reward(obs, data, state.info, action)
+    metrics = dict(terms, success=success.astype(jnp.float32))
+    return state.replace(data=data, obs=obs, reward=reward, metrics=metrics)
+
+  # ----- MjxEnv properties ------------------------------------------------
+  @property
+  def xml_path(self) -> str:
+    return "<generated by mrn_jax.envs.metaworld.scene.compose_xml>"
+
+  @property
+  def xml(self) -> str:
+    """The composed MJCF text."""
+    return self._xml
+
+  @property
+  def action_size(self) -> int:
+    return 4
+
+  @property
+  def observation_size(self) -> int:
+    return OBS_SIZE
+
+  @property
+  def mj_model(self) -> mujoco.MjModel:
+    return self._mj_model
+
+  @property
+  def mjx_model(self) -> mjx.Model:
+    return self._mjx_model

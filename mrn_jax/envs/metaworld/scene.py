@@ -1,0 +1,163 @@
+"""MJCF builder: the Sawyer scene (table + mocap-driven gripper) plus a task.
+
+Written for MJX from the dimensions of Meta-world's ``scene/basic_scene.xml``
+and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
+
+* The arm is left out. The ``hand`` body hangs on three world-aligned slide
+  joints (``hand_x/y/z``, qpos = displacement from ``HAND_ORIGIN``) and is
+  pulled to the ``mocap`` body by a ``connect`` equality with the original
+  weld's ``solref="0.02 1"``. Its orientation is fixed at the original
+  ``mocap_quat`` (1, 0, 1, 0)/sqrt(2), so the hand frame, the claws, pads and
+  end-effector sites sit where the original puts them (hand local x points
+  down, local y is world y, local z is world x).
+* Fingers: ``rightclaw``/``leftclaw`` on slides ``r_close`` (0..0.04) and
+  ``l_close`` (-0.03..0), armature 100, damping 1000, driven by two position
+  actuators (kp 400, ctrlrange -1 1), as in the original. Each finger has one
+  box collider, ``rightpad_geom``/``leftpad_geom``, the union of the original
+  claw and pad boxes. Sites ``rightEndEffector``/``leftEndEffector`` are at the
+  finger tips (local x = 0.045).
+* The gripper-base mesh (``eGripperBase``, the part that pushes the button and
+  the window handle) is replaced by one box ``hand_base_col`` that bounds the
+  mesh's vertices measured in the original scene: world offset from the hand
+  (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
+* The table top is a plane at z = 0 (the original's collision box top).
+* Every geom has ``contype = conaffinity = 0``; contacts exist only through
+  explicit ``<pair>`` elements: the pads against the table, plus the task's
+  pairs. Solver: Newton, few iterations, pyramidal cone (the original uses 50
+  iterations, tolerance 1e-10, elliptic cone).
+
+A task adds bodies to ``<worldbody>`` and names the geom pairs that may touch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+# Where the hand body and the mocap body sit when the hand slides are at 0.
+HAND_ORIGIN = (0.0, 0.6, 0.2)
+# Orientation of hand and mocap: Meta-world's mocap_quat (1, 0, 1, 0), unit.
+HAND_QUAT = (0.7071067811865476, 0.0, 0.7071067811865476, 0.0)
+# Names of the hand's colliders, for task contact pairs.
+HAND_BASE_GEOM = "hand_base_col"
+RIGHT_PAD_GEOM = "rightpad_geom"
+LEFT_PAD_GEOM = "leftpad_geom"
+FINGER_GEOMS = (RIGHT_PAD_GEOM, LEFT_PAD_GEOM)
+HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
+TABLE_GEOM = "table_top"
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskModel:
+  """What a task adds to the scene.
+
+  Attributes:
+    worldbody: MJCF of the task's bodies (children of ``<worldbody>``).
+    contact_pairs: ``(geom1, geom2)`` or ``(geom1, geom2, attributes)`` for
+      explicit ``<pair>`` elements; ``attributes`` is extra XML attribute
+      text such as ``'solref="0.01 1"'``. Unspecified pair attributes take
+      MuJoCo's pair defaults (condim 3, solref 0.02 1, solimp 0.9 0.95 0.001,
+      friction 1 1 0.005), not the geoms' values.
+    defaults: optional ``<default>`` children (task geom/joint classes).
+  """
+
+  worldbody: str
+  contact_pairs: tuple[tuple[str, ...], ...] = ()
+  defaults: str = ""
+
+
+def _vec(v) -> str:
+  return " ".join(f"{float(x):.10g}" for x in v)
+
+
+def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
+                hand_damping: float = 0.0,
+                iterations: int = 4, ls_iterations: int = 8) -> str:
+  """The full MJCF string of the scene with ``task``'s objects.
+
+  Args:
+    task: the task's bodies and contact pairs.
+    hand_mass: mass (kg) of the hand body, without the fingers.
+    hand_damping: damping (N s/m) of the hand slides; stands in for the
+      arm's joint damping, which makes the original hand lag its mocap.
+    iterations: Newton solver iterations.
+    ls_iterations: line-search iterations.
+
+  Returns:
+    MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
+  """
+  pairs = [(pad, TABLE_GEOM) for pad in FINGER_GEOMS]
+  pairs += list(task.contact_pairs)
+  pair_xml = "\n    ".join(
+      f'<pair geom1="{p[0]}" geom2="{p[1]}" {p[2] if len(p) > 2 else ""}/>'
+      for p in pairs)
+  origin, quat = _vec(HAND_ORIGIN), _vec(HAND_QUAT)
+  return f"""<mujoco model="sawyer_mjx">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.0025" iterations="{iterations}"
+          ls_iterations="{ls_iterations}" solver="Newton" cone="pyramidal"
+          jacobian="dense"/>
+  <default>
+    <geom contype="0" conaffinity="0" condim="3" friction="1 0.005 0.0001"/>
+    <joint limited="true"/>
+    {task.defaults}
+  </default>
+  <worldbody>
+    <light directional="true" pos="0 -1 2" dir="0 1 -2"/>
+    <geom name="{TABLE_GEOM}" type="plane" pos="0 0.6 0" size="0.7 0.4 0.02"
+          rgba="0.55 0.4 0.3 1"/>
+    <geom name="table_body" type="box" pos="0 0.6 -0.46" size="0.7 0.4 0.459"
+          rgba="0.5 0.35 0.25 1"/>
+    <body name="mocap" mocap="true" pos="{origin}" quat="{quat}">
+      <site name="mocap" size="0.01" rgba="0 0.5 0.5 0"/>
+    </body>
+    <body name="hand" pos="{origin}" quat="{quat}">
+      <joint name="hand_x" type="slide" damping="{hand_damping}" axis="0 0 1" limited="false"/>
+      <joint name="hand_y" type="slide" damping="{hand_damping}" axis="0 1 0" limited="false"/>
+      <joint name="hand_z" type="slide" damping="{hand_damping}" axis="-1 0 0" limited="false"/>
+      <inertial pos="0 0 0" mass="{hand_mass}" diaginertia="1e-3 1e-3 1e-3"/>
+      <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
+            size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
+            rgba="0.2 0.2 0.2 1"/>
+      <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
+      <body name="rightclaw" pos="0 -0.05 0">
+        <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
+               armature="100" damping="1000"/>
+        <geom name="rightclaw_it" type="box" size="0.045 0.003 0.015"
+              mass="0.0162" rgba="1 1 1 1"/>
+        <site name="rightEndEffector" pos="0.045 0 0" size="0.01"
+              rgba="1 0 0 1"/>
+        <body name="rightpad" pos="0 0.003 0">
+          <geom name="{RIGHT_PAD_GEOM}" type="box" pos="0 -0.0015 0"
+                size="0.045 0.0045 0.015" mass="1" friction="2 0.1 0.002"
+                solimp="0.95 0.99 0.01" solref="0.01 1" rgba="1 1 1 0.3"/>
+        </body>
+      </body>
+      <body name="leftclaw" pos="0 0.05 0">
+        <joint name="l_close" type="slide" axis="0 1 0" range="-0.03 0"
+               armature="100" damping="1000"/>
+        <geom name="leftclaw_it" type="box" size="0.045 0.003 0.015"
+              mass="0.0162" rgba="0 1 1 1"/>
+        <site name="leftEndEffector" pos="0.045 0 0" size="0.01"
+              rgba="1 0 0 1"/>
+        <body name="leftpad" pos="0 -0.003 0">
+          <geom name="{LEFT_PAD_GEOM}" type="box" pos="0 0.0015 0"
+                size="0.045 0.0045 0.015" mass="0.0162"
+                friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
+                solref="0.01 1" rgba="0 1 1 0.3"/>
+        </body>
+      </body>
+    </body>
+    {task.worldbody}
+  </worldbody>
+  <contact>
+    {pair_xml}
+  </contact>
+  <equality>
+    <connect body1="mocap" body2="hand" anchor="0 0 0" solref="0.02 1"/>
+  </equality>
+  <actuator>
+    <position name="r_close" joint="r_close" kp="400" ctrlrange="-1 1"/>
+    <position name="l_close" joint="l_close" kp="400" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>
+"""

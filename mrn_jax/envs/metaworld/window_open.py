@@ -1,0 +1,117 @@
+"""window-open (``sawyer_window_open_v3.py``, ``sawyer_window_horizontal.xml``).
+
+Geometry from ``objects/assets/window_horiz.xml``: body ``window`` at the task
+vector; the sash ``windowb_a`` slides on ``window_slide`` (axis x, range
+0..0.2, damping 2, armature 0.001), mass 0.638 with the original's inertia;
+site ``handleOpenStart`` at (-0.04, -0.095, 0) on the sash. Colliders (MJX
+primitives, the original's sizes):
+
+* the handle: vertical bar capsule (-0.014, -0.095, 0), r 0.008, half 0.045,
+  and the two arms along y at z = +-0.045 (r 0.008, half 0.035);
+* ``window_sash_stile``: the sash's right stile box (-0.014, -0.013, 0),
+  half (0.014, 0.012, 0.15), and ``window_post_r``: the frame's right post
+  (0.216, 0, 0), half (0.015, 0.03, 0.181). In the original these two touch at
+  full opening (q = 0.2), so the pair is kept as the mechanical stop;
+* ``window_sash_panel`` and ``window_fixed_panel``: one box per pane
+  (envelopes of the original's stiles, rails and glass) so the hand cannot
+  pass through the window.
+"""
+
+import jax.numpy as jnp
+
+from mrn_jax.envs.metaworld import base, rewards, scene
+
+TARGET_OFFSET = (0.2, 0.0, 0.0)  # target = obj_init_pos + this
+TARGET_RADIUS = 0.05  # SawyerXYZEnv.TARGET_RADIUS
+HANDLE_RADIUS = 0.02
+
+_WORLDBODY = """
+<body name="window" pos="-0.1 0.785 0.16">
+  <geom name="window_post_l" type="box" pos="-0.216 0 0"
+        size="0.015 0.03 0.181" rgba="0.6 0.1 0.1 1"/>
+  <geom name="window_post_r" type="box" pos="0.216 0 0"
+        size="0.015 0.03 0.181" rgba="0.6 0.1 0.1 1"/>
+  <geom name="window_rail_top" type="box" pos="0 0 0.166"
+        size="0.201 0.03 0.015" rgba="0.6 0.1 0.1 1"/>
+  <geom name="window_rail_bottom" type="box" pos="0 0 -0.166"
+        size="0.201 0.03 0.015" rgba="0.6 0.1 0.1 1"/>
+  <body name="windowb_a">
+    <inertial pos="-0.08676913 -0.01886872 0" mass="0.6377869"
+              diaginertia="0.00946201 0.0062119 0.00368036"/>
+    <joint name="window_slide" type="slide" axis="1 0 0" range="0 0.2"
+           damping="2" armature="0.001"/>
+    <geom name="window_handle" type="capsule" pos="-0.014 -0.095 0"
+          size="0.008 0.045" rgba="1 1 1 1" mass="0"/>
+    <geom name="window_handle_top" type="capsule" pos="-0.014 -0.06 0.045"
+          euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
+    <geom name="window_handle_bottom" type="capsule" pos="-0.014 -0.06 -0.045"
+          euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
+    <geom name="window_sash_stile" type="box" pos="-0.014 -0.013 0"
+          size="0.014 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
+    <geom name="window_sash_panel" type="box" pos="-0.1 -0.013 0"
+          size="0.1 0.012 0.15" rgba="0.7 0.8 0.9 0.4" mass="0"/>
+    <site name="handleOpenStart" pos="-0.04 -0.095 0" size="0.005"
+          rgba="1 0 0 1"/>
+    <site name="handleCloseStart" pos="0.01 -0.095 0" size="0.005"
+          rgba="0 1 0 1"/>
+  </body>
+  <body name="windowb_b" pos="0.1 0.013 0">
+    <geom name="window_fixed_panel" type="box" size="0.1 0.012 0.15"
+          rgba="0.7 0.8 0.9 0.4"/>
+  </body>
+</body>
+"""
+
+_HANDLE_GEOMS = ("window_handle", "window_handle_top", "window_handle_bottom")
+_PAIRS = (
+    tuple((h, g) for h in _HANDLE_GEOMS for g in scene.HAND_GEOMS) +
+    (("window_sash_stile", "window_post_r"),) +
+    tuple((p, g) for p in ("window_sash_panel", "window_fixed_panel")
+          for g in scene.HAND_GEOMS))
+
+
+class WindowOpen(base.SawyerEnv):
+  """Slide the window open along +x (``SawyerWindowOpenEnvV3``)."""
+
+  HAND_INIT_POS = (0.0, 0.4, 0.2)
+  TASK_LOW = (-0.1, 0.7, 0.16)
+  TASK_HIGH = (0.1, 0.9, 0.16)
+  MOVABLE_BODY = "window"
+
+  @classmethod
+  def task_model(cls):
+    return scene.TaskModel(worldbody=_WORLDBODY, contact_pairs=_PAIRS)
+
+  def _reset_objects(self, model, data, task_vector):
+    qpos = data.qpos.at[self.qpos_adr("window_slide")].set(0.0)
+    qvel = data.qvel.at[self.qvel_adr("window_slide")].set(0.0)
+    data = base.mjx.forward(model, data.replace(qpos=qpos, qvel=qvel))
+    return data, {"target_pos": task_vector + jnp.asarray(TARGET_OFFSET),
+                  "obj_init_pos": task_vector,
+                  "handle_init": self.site_pos(data, "handleOpenStart")}
+
+  def _object_obs(self, data):
+    return jnp.concatenate([self.site_pos(data, "handleOpenStart"),
+                            jnp.zeros(11)])
+
+  def _reward(self, obs, data, info, action):
+    """v2 reward: ``10 H(reach, in_place)``."""
+    del action
+    obj = self.site_pos(data, "handleOpenStart")
+    tcp = self.tcp_center(data)
+    target = info["target_pos"]
+    target_to_obj = jnp.abs(obj[0] - target[0])
+    target_to_obj_init = jnp.abs(info["obj_init_pos"][0] - target[0])
+    in_place = rewards.tolerance(
+        target_to_obj, (0.0, TARGET_RADIUS),
+        jnp.abs(target_to_obj_init - TARGET_RADIUS))
+    tcp_to_obj = jnp.linalg.norm(obj - tcp)
+    tcp_to_obj_init = jnp.linalg.norm(info["handle_init"] - info["init_tcp"])
+    reach = rewards.tolerance(tcp_to_obj, (0.0, HANDLE_RADIUS),
+                              jnp.abs(tcp_to_obj_init - HANDLE_RADIUS))
+    reward = 10.0 * rewards.hamacher_product(reach, in_place)
+    success = (target_to_obj <= TARGET_RADIUS).astype(jnp.float32)
+    terms = {"near_object": (tcp_to_obj <= 0.05).astype(jnp.float32),
+             "grasp_reward": reach, "in_place_reward": in_place,
+             "obj_to_target": target_to_obj}
+    return reward, success, terms
