@@ -8,20 +8,35 @@ A task subclasses :class:`SawyerEnv` and provides
   ``GOAL_HIGH`` (``goal_space``, the obs clip of the goal slice) and
   ``MOVABLE_BODY`` (the body whose ``model.body_pos`` Meta-world overwrites
   with the task vector at reset, or ``None``),
-* ``_reset_objects(model, data, task_vector) -> (data, task_info)``: place the
-  objects (qpos/qvel) and return the task's constants (``target_pos`` etc.),
+* ``_reset_objects(data, task_vector) -> data``: place the objects
+  (qpos/qvel; default: every non-hand joint at qpos0 and at rest),
+* ``_task_info(data, task_vector) -> dict``: the task's constants of this
+  episode (``target_pos`` and what the reward needs), read after kinematics,
 * ``_object_obs(data) -> (14,)``: the obs object block ``[4:18]``,
 * ``_reward(obs, data, info, action) -> (reward, success, terms)``.
 
 Facts reproduced (METAWORLD.md): action ``a[:3]`` clipped to [-1, 1], times
 1/100, added to ``mocap_pos`` and clipped to the mocap bounds
 (-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper ``ctrl = [a3, -a3]``; frame_skip 5
-at 2.5 ms; the hand reset (``hand_reset_iterations`` x (mocap at
-``HAND_INIT_POS``, gripper open ``[-1, 1]``, 5 substeps)), then
-``init_tcp = tcp_center``; the 39-dim observation ``[hand xpos, gripper
-opening, 14 object slots, previous [0:18], goal]`` clipped to
-``sawyer_observation_space`` before the reward; goal zeroed unless
-``goal_observable``.
+at 2.5 ms; the 39-dim observation ``[hand xpos, gripper opening, 14 object
+slots, previous [0:18], goal]`` clipped to ``sawyer_observation_space``
+before the reward; goal zeroed unless ``goal_observable``.
+
+Hand reset: ``hand_reset_iterations`` x (mocap at ``HAND_INIT_POS``, gripper
+open ``[-1, 1]``, 5 substeps), then ``init_tcp = tcp_center``. It starts from
+the same state every time (after ``mj_resetData`` in the original; here the
+hand starts at ``HAND_INIT_POS`` with the fingers open) and does not touch the
+objects, so its result is a constant: by default (``hand_reset =
+"precomputed"``) it is simulated once with native MuJoCo when the env is
+built and copied into every reset, which costs no compile or run time;
+``hand_reset = "simulate"`` runs the iterations in MJX (a ``lax.scan``) at
+every reset. The tests check that the precomputed state is a fixed point of
+the MJX dynamics under the reset action.
+
+``State.info``: ``rng``, ``task_vector``, ``init_tcp``, ``body_pos`` (where
+``MOVABLE_BODY`` is set), ``target_pos`` and the task's own constants.
+``State.metrics``: ``success`` plus the task's reward terms (``near_object``,
+``grasp_reward``, ``in_place_reward``, ``obj_to_target``, as Meta-world's info).
 
 The task vector is drawn in :meth:`SawyerEnv.reset` and applied by the public
 :meth:`SawyerEnv.reset_to_task`, so a run can be replayed from its vector.
@@ -65,7 +80,11 @@ def default_config() -> config_dict.ConfigDict:
       impl=registry.default_impl(),
       goal_observable=False,  # the paper's setting: obs[36:39] = 0
       hand_reset_iterations=50,  # Meta-world's _reset_hand(steps=50)
-      hand_mass=1.0,
+      # "precomputed": the settled hand state of those iterations, computed
+      # once with native MuJoCo at construction (no compile or run cost);
+      # "simulate": run them in MJX at every reset (a lax.scan).
+      hand_reset="precomputed",
+      hand_axis_mass=(0.2, 0.2, 2.3),
       hand_damping=0.0,
       solver_iterations=4,
       solver_ls_iterations=8,
@@ -111,7 +130,8 @@ class SawyerEnv(mjx_env.MjxEnv):
                config_overrides: dict[str, Any] | None = None):
     super().__init__(config, config_overrides)
     self._xml = scene.compose_xml(
-        self.task_model(), hand_mass=float(self._config.hand_mass),
+        self.task_model(),
+        hand_axis_mass=tuple(self._config.hand_axis_mass),
         hand_damping=float(self._config.hand_damping),
         iterations=int(self._config.solver_iterations),
         ls_iterations=int(self._config.solver_ls_iterations))
@@ -131,14 +151,27 @@ class SawyerEnv(mjx_env.MjxEnv):
     self._movable_body = (None if self.MOVABLE_BODY is None
                           else m.body(self.MOVABLE_BODY).id)
     self._obs_low, self._obs_high = self._observation_bounds()
+    self._hand_dofs = [m.jnt_dofadr[m.joint(n).id] for n in (
+        "hand_x", "hand_y", "hand_z", "r_close", "l_close")]
+    self._hand_qpos = [m.jnt_qposadr[m.joint(n).id] for n in (
+        "hand_x", "hand_y", "hand_z", "r_close", "l_close")]
+    self._settled_hand = self._settle_hand_natively()
 
   # ----- task hooks -------------------------------------------------------
   @classmethod
   def task_model(cls) -> scene.TaskModel:
     raise NotImplementedError
 
-  def _reset_objects(self, model: mjx.Model, data: mjx.Data,
-                     task_vector: jax.Array) -> tuple[mjx.Data, dict]:
+  def _reset_objects(self, data: mjx.Data,
+                     task_vector: jax.Array) -> mjx.Data:
+    """Object joints at qpos0 and at rest (Meta-world's ``_set_obj_xyz``)."""
+    del task_vector
+    n_hand = len(self._hand_qpos)
+    qpos0 = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+    return data.replace(qpos=data.qpos.at[n_hand:].set(qpos0[n_hand:]),
+                        qvel=data.qvel.at[len(self._hand_dofs):].set(0.0))
+
+  def _task_info(self, data: mjx.Data, task_vector: jax.Array) -> dict:
     raise NotImplementedError
 
   def _object_obs(self, data: mjx.Data) -> jax.Array:
@@ -234,18 +267,18 @@ class SawyerEnv(mjx_env.MjxEnv):
       info["body_pos"] = self._movable_body_pos(task_vector)
     model = self.model_for(info)
     hand_init = jnp.asarray(self.HAND_INIT_POS, jnp.float32)
-    qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
-    qpos = qpos.at[:3].set(hand_init - jnp.asarray(scene.HAND_ORIGIN))
     data = mjx_env.make_data(
-        self._mj_model, qpos=qpos, ctrl=jnp.array([-1.0, 1.0]),
+        self._mj_model, qpos=self._initial_hand_qpos(),
+        ctrl=jnp.array([-1.0, 1.0]),
         mocap_pos=hand_init, mocap_quat=jnp.asarray(scene.HAND_QUAT),
         impl=self._config.impl, naconmax=self._config.naconmax,
         njmax=self._config.njmax)
-    data = mjx.forward(model, data)
     data = self._reset_hand(model, data)
+    data = mjx.kinematics(model, self._reset_objects(data, task_vector))
+    # The objects do not move the hand, so this is the tcp right after the
+    # hand reset, as in the original.
     info["init_tcp"] = self.tcp_center(data)
-    data, task_info = self._reset_objects(model, data, task_vector)
-    info.update(task_info)
+    info.update(self._task_info(data, task_vector))
     frame = self.current_frame(data)
     obs = self.observation(frame, frame, info["target_pos"])
     _, success, terms = self._reward(obs, data, info, jnp.zeros(4))
@@ -253,9 +286,36 @@ class SawyerEnv(mjx_env.MjxEnv):
     return mjx_env.State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics,
                          info)
 
+  def _initial_hand_qpos(self):
+    """qpos0 with the hand slides at ``HAND_INIT_POS``."""
+    qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+    offset = jnp.asarray(self.HAND_INIT_POS) - jnp.asarray(scene.HAND_ORIGIN)
+    return qpos.at[:3].set(offset)
+
+  def _settle_hand_natively(self):
+    """Hand/finger (qpos, qvel) after the hand reset, in native MuJoCo."""
+    m = self._mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = self._initial_hand_qpos()
+    d.mocap_pos[0] = self.HAND_INIT_POS
+    d.mocap_quat[0] = scene.HAND_QUAT
+    d.ctrl[:] = (-1.0, 1.0)
+    n = int(self._config.hand_reset_iterations) * self.n_substeps
+    mujoco.mj_step(m, d, nstep=max(n, 1)) if n else mujoco.mj_forward(m, d)
+    return (jnp.asarray(d.qpos[self._hand_qpos], jnp.float32),
+            jnp.asarray(d.qvel[self._hand_dofs], jnp.float32))
+
   def _reset_hand(self, model: mjx.Model, data: mjx.Data) -> mjx.Data:
     """``_reset_hand``: mocap held at HAND_INIT_POS, gripper open [-1, 1]."""
     n = int(self._config.hand_reset_iterations) * self.n_substeps
+    if self._config.hand_reset == "precomputed":
+      qpos, qvel = self._settled_hand
+      return data.replace(
+          qpos=data.qpos.at[jnp.asarray(self._hand_qpos)].set(qpos),
+          qvel=data.qvel.at[jnp.asarray(self._hand_dofs)].set(qvel))
+    if self._config.hand_reset != "simulate":
+      raise ValueError(f"hand_reset must be 'precomputed' or 'simulate', got "
+                       f"{self._config.hand_reset!r}")
     if n == 0:
       return data
     data = data.replace(ctrl=jnp.array([-1.0, 1.0]))
@@ -277,11 +337,31 @@ class SawyerEnv(mjx_env.MjxEnv):
     grip = jnp.clip(action[3], -1.0, 1.0)  # MuJoCo clamps ctrl (ctrllimited)
     data = mjx_env.step(model, data, jnp.stack([grip, -grip]),
                         self.n_substeps)
-    frame = self.current_frame(data)
-    obs = self.observation(frame, state.obs[:18], state.info["target_pos"])
-    reward, success, terms = self._reward(obs, data, state.info, action)
-    metrics = dict(terms, success=success.astype(jnp.float32))
+    obs, reward, success, terms = self.evaluate(data, state.info,
+                                                state.obs[:18], action)
+    metrics = dict(terms, success=success)
     return state.replace(data=data, obs=obs, reward=reward, metrics=metrics)
+
+  def evaluate(self, data: mjx.Data, info: dict, prev_frame: jax.Array,
+               action: jax.Array):
+    """Obs and true reward of ``data`` (the end of ``step``).
+
+    Also usable on hand-built states (set qpos, run ``mjx.kinematics``).
+
+    Args:
+      data: state after the physics step (kinematics computed).
+      info: ``State.info`` of the episode (targets, init_tcp, ...).
+      prev_frame: the previous observation's ``[0:18]``.
+      action: the action of this step (some rewards read it).
+
+    Returns:
+      ``(obs, reward, success, terms)``: the clipped 39-dim obs, the reward
+      computed from it, success (float 0/1) and the task's reward terms.
+    """
+    frame = self.current_frame(data)
+    obs = self.observation(frame, prev_frame, info["target_pos"])
+    reward, success, terms = self._reward(obs, data, info, action)
+    return obs, reward, success.astype(jnp.float32), terms
 
   # ----- MjxEnv properties ------------------------------------------------
   @property

@@ -42,14 +42,13 @@ _WORLDBODY = """
 </body>
 """
 
-# buttonbox_col class: solref 0.01 1, solimp 0.99 0.99 0.01 (button-box
-# contact); hand-button contacts mix it with the hand's defaults (MuJoCo
-# averages solref/solimp of the two geoms).
-_STIFF = 'solref="0.01 1" solimp="0.99 0.99 0.01"'
-_MIXED = 'solref="0.015 1" solimp="0.945 0.97 0.0055"'
-_PAIRS = tuple(("btnGeom", g, _MIXED) for g in scene.HAND_GEOMS) + (
-    ("btnGeom", "btnbox_col", _STIFF),) + tuple(
-        ("btnbox_col", g, _MIXED) for g in scene.HAND_GEOMS)
+# buttonbox_col contacts (solref 0.01, solimp 0.99 0.99 0.01); the disc's
+# stop on the box front needs them stiff, as in the original.
+# Only the hand's leading colliders are paired (the right finger sits 0.1 m
+# behind the left one along the push direction).
+_PAIRS = (scene.hand_pairs("btnGeom", scene.LEADING_HAND_GEOMS) +
+          (("btnGeom", "btnbox_col", scene.OBJECT_CONTACT),) +
+          scene.hand_pairs("btnbox_col", scene.LEADING_HAND_GEOMS))
 
 
 class ButtonPress(base.SawyerEnv):
@@ -64,14 +63,11 @@ class ButtonPress(base.SawyerEnv):
   def task_model(cls):
     return scene.TaskModel(worldbody=_WORLDBODY, contact_pairs=_PAIRS)
 
-  def _reset_objects(self, model, data, task_vector):
-    qpos = data.qpos.at[self.qpos_adr("btnbox_joint")].set(0.0)
-    qvel = data.qvel.at[self.qvel_adr("btnbox_joint")].set(0.0)
-    data = base.mjx.forward(model, data.replace(qpos=qpos, qvel=qvel))
+  def _task_info(self, data, task_vector):
     target = self.site_pos(data, "hole")
     start = self.site_pos(data, "buttonStart")
-    return data, {"target_pos": target,
-                  "obj_to_target_init": jnp.abs(target[1] - start[1])}
+    return {"target_pos": target,
+            "obj_to_target_init": jnp.abs(target[1] - start[1])}
 
   def _object_obs(self, data):
     pos = self.body_pos(data, "button") + jnp.asarray(OBJ_OFFSET)

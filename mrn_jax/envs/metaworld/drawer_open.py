@@ -46,12 +46,14 @@ _WORLDBODY = """
 </body>
 """
 
+# The bar meets both fingers (pulling: the left one, pushing back: the right
+# one) and the base; the front wall and the case only the leading colliders.
+# The handle's side capsules are drawn but not paired (the fingers straddle
+# the bar between them).
 _PAIRS = (
-    tuple(("drawer_handle", g) for g in scene.HAND_GEOMS) +
-    tuple((h, g) for h in ("drawer_handle_l", "drawer_handle_r")
-          for g in scene.FINGER_GEOMS) +
-    tuple(("drawer_front", g) for g in scene.FINGER_GEOMS) +
-    tuple(("drawercase_col", g) for g in scene.HAND_GEOMS))
+    scene.hand_pairs("drawer_handle") +
+    scene.hand_pairs("drawer_front", (scene.LEFT_PAD_GEOM,)) +
+    scene.hand_pairs("drawercase_col", scene.LEADING_HAND_GEOMS))
 
 
 class DrawerOpen(base.SawyerEnv):
@@ -66,13 +68,10 @@ class DrawerOpen(base.SawyerEnv):
   def task_model(cls):
     return scene.TaskModel(worldbody=_WORLDBODY, contact_pairs=_PAIRS)
 
-  def _reset_objects(self, model, data, task_vector):
-    # The original does not touch the drawer joint here: after mj_resetData
-    # and the hand reset it is at rest at 0.
-    qpos = data.qpos.at[self.qpos_adr("goal_slidey")].set(0.0)
-    qvel = data.qvel.at[self.qvel_adr("goal_slidey")].set(0.0)
-    data = base.mjx.forward(model, data.replace(qpos=qpos, qvel=qvel))
-    return data, {"target_pos": task_vector + jnp.asarray(TARGET_OFFSET)}
+  def _task_info(self, data, task_vector):
+    # The drawer joint is not reset by the original's reset_model; after
+    # mj_resetData and the hand reset it is at rest at 0, as here.
+    return {"target_pos": task_vector + jnp.asarray(TARGET_OFFSET)}
 
   def _object_obs(self, data):
     pos = self.body_pos(data, "drawer_link") + jnp.asarray(OBJ_OFFSET)

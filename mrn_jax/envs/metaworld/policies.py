@@ -7,6 +7,9 @@ exist to show each task is solvable in this re-creation; they are written for
 our geometry (hand frame, gripper-base box) and are not Meta-world's experts.
 """
 
+import functools
+
+import jax
 import jax.numpy as jnp
 
 
@@ -48,7 +51,7 @@ def window_open(obs):
   x_clear = jnp.abs(hand[0] - ready[0]) < 0.02
   # Hold back in y until the hand is left of the bar, so it does not hit it.
   approach = ready.at[1].set(jnp.where(x_clear, ready[1], handle[1] - 0.12))
-  push = ready.at[0].set(handle[0] + 0.25)
+  push = ready.at[0].set(handle[0] + 0.1)
   target = jnp.where(aligned_yz, push, approach)
   return jnp.concatenate([_move(hand, target, 25.0), jnp.array([1.0])])
 
@@ -58,3 +61,48 @@ POLICIES = {
     "drawer-open": drawer_open,
     "window-open": window_open,
 }
+
+
+def make_rollout(env, policy):
+  """A jitted batch rollout of ``policy`` mixed with open-loop actions.
+
+  Args:
+    env: an unwrapped :class:`~mrn_jax.envs.metaworld.base.SawyerEnv`.
+    policy: ``obs -> action``.
+
+  Returns:
+    ``run(rng, scripted_weight, open_loop)`` with ``scripted_weight`` (N,)
+    and ``open_loop`` (T, N, 4), T the episode steps (one ``lax.scan``):
+    env ``i`` takes ``w_i * policy(obs) + (1 - w_i) * open_loop[t, i]``. It returns a dict
+    with ``obs`` (T + 1, N, 39; row 0 is the reset), ``reward`` and
+    ``success`` (T, N) and ``task_vector`` (N, k). Reset and step are
+    ``vmap``ped over N envs with independent task draws.
+  """
+  batched_policy = jax.vmap(policy)
+
+  def run(rng, scripted_weight, open_loop):
+    n = scripted_weight.shape[0]
+    state = jax.vmap(env.reset)(jax.random.split(rng, n))
+
+    def body(state, actions):
+      w = scripted_weight[:, None]
+      action = w * batched_policy(state.obs) + (1.0 - w) * actions
+      state = jax.vmap(env.step)(state, action)
+      return state, (state.obs, state.reward, state.metrics["success"])
+
+    _, (obs, reward, success) = jax.lax.scan(body, state, open_loop)
+    return {"obs": jnp.concatenate([state.obs[None], obs]), "reward": reward,
+            "success": success, "task_vector": state.info["task_vector"]}
+
+  return jax.jit(run)
+
+
+@functools.lru_cache(maxsize=None)
+def task_rollout(task: str):
+  """``(env, make_rollout(env, POLICIES[task]))`` for a task's default config.
+
+  Cached per process, so tests and scripts that share a task compile once.
+  """
+  from mrn_jax.envs import metaworld  # pylint: disable=import-outside-toplevel
+  env = metaworld.TASKS[task](metaworld.base.default_config())
+  return env, make_rollout(env, POLICIES[task])

@@ -43,7 +43,29 @@ RIGHT_PAD_GEOM = "rightpad_geom"
 LEFT_PAD_GEOM = "leftpad_geom"
 FINGER_GEOMS = (RIGHT_PAD_GEOM, LEFT_PAD_GEOM)
 HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
+# The colliders that lead when the hand moves along +y (towards the objects):
+# the left finger (+y side) and the base. The right finger trails by 0.1 m.
+LEADING_HAND_GEOMS = (HAND_BASE_GEOM, LEFT_PAD_GEOM)
 TABLE_GEOM = "table_top"
+
+# Contact parameters of explicit pairs, from the original's geom classes and
+# MuJoCo's mixing rule (solref/solimp averaged over the two geoms). Meta-world
+# objects use solref (0.01, 1), solimp (0.99, 0.99, 0.01) (``*_col`` classes);
+# the pads use solref (0.01, 1), solimp (0.95, 0.99, 0.01); the gripper base
+# has MuJoCo's defaults (0.02, 1), (0.9, 0.95, 0.001), but mixing those
+# (solref 0.015, solimp 0.945 0.97) lets the box-shaped base slide through
+# the window handle when the mocap runs far ahead, where the original's mesh
+# holds with ~2 cm penetration; the base pairs use the object values instead.
+OBJECT_CONTACT = 'solref="0.01 1" solimp="0.99 0.99 0.01"'
+PAD_OBJECT_CONTACT = 'solref="0.01 1" solimp="0.97 0.99 0.01"'
+BASE_OBJECT_CONTACT = OBJECT_CONTACT
+
+
+def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
+  """Pairs of an object geom (``*_col`` class) with the hand's colliders."""
+  return tuple(
+      (geom, g, BASE_OBJECT_CONTACT if g == HAND_BASE_GEOM
+       else PAD_OBJECT_CONTACT) for g in hand_geoms)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,14 +91,27 @@ def _vec(v) -> str:
   return " ".join(f"{float(x):.10g}" for x in v)
 
 
-def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
+# Mass of the hand body and of the four finger parts (claws, pads).
+HAND_BODY_MASS = 0.05
+FINGER_PART_MASS = 0.0162
+MOVING_MASS = HAND_BODY_MASS + 4 * FINGER_PART_MASS
+
+
+def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 hand_damping: float = 0.0,
                 iterations: int = 4, ls_iterations: int = 8) -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
     task: the task's bodies and contact pairs.
-    hand_mass: mass (kg) of the hand body, without the fingers.
+    hand_axis_mass: effective mass (kg) of the hand along world x, y, z.
+      In the original the weld pulls the end effector of a 7-joint arm; its
+      translational effective mass ``1 / (J M^-1 J^T)_ii``, measured along
+      the experts' paths, is about 0.2-0.3 (x), 0.2-0.4 (y), 2.3 (z). The
+      weld's pulling stiffness scales with it (MuJoCo's constraint
+      regularisation), so it sets how far the hand drives objects into their
+      soft joint limits (e.g. the drawer, 4 cm past its range). Realised as
+      joint armature on the slides on top of ``MOVING_MASS``.
     hand_damping: damping (N s/m) of the hand slides; stands in for the
       arm's joint damping, which makes the original hand lag its mocap.
     iterations: Newton solver iterations.
@@ -91,6 +126,9 @@ def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
       f'<pair geom1="{p[0]}" geom2="{p[1]}" {p[2] if len(p) > 2 else ""}/>'
       for p in pairs)
   origin, quat = _vec(HAND_ORIGIN), _vec(HAND_QUAT)
+  armature = [float(m) - MOVING_MASS for m in hand_axis_mass]
+  if min(armature) < 0:
+    raise ValueError(f"hand_axis_mass must be >= {MOVING_MASS} kg per axis")
   return f"""<mujoco model="sawyer_mjx">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0025" iterations="{iterations}"
@@ -111,10 +149,13 @@ def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
       <site name="mocap" size="0.01" rgba="0 0.5 0.5 0"/>
     </body>
     <body name="hand" pos="{origin}" quat="{quat}">
-      <joint name="hand_x" type="slide" damping="{hand_damping}" axis="0 0 1" limited="false"/>
-      <joint name="hand_y" type="slide" damping="{hand_damping}" axis="0 1 0" limited="false"/>
-      <joint name="hand_z" type="slide" damping="{hand_damping}" axis="-1 0 0" limited="false"/>
-      <inertial pos="0 0 0" mass="{hand_mass}" diaginertia="1e-3 1e-3 1e-3"/>
+      <joint name="hand_x" type="slide" damping="{hand_damping}"
+             armature="{armature[0]}" axis="0 0 1" limited="false"/>
+      <joint name="hand_y" type="slide" damping="{hand_damping}"
+             armature="{armature[1]}" axis="0 1 0" limited="false"/>
+      <joint name="hand_z" type="slide" damping="{hand_damping}"
+             armature="{armature[2]}" axis="-1 0 0" limited="false"/>
+      <inertial pos="0 0 0" mass="{HAND_BODY_MASS}" diaginertia="1e-4 1e-4 1e-4"/>
       <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
@@ -123,12 +164,12 @@ def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
         <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
                armature="100" damping="1000"/>
         <geom name="rightclaw_it" type="box" size="0.045 0.003 0.015"
-              mass="0.0162" rgba="1 1 1 1"/>
+              mass="{FINGER_PART_MASS}" rgba="1 1 1 1"/>
         <site name="rightEndEffector" pos="0.045 0 0" size="0.01"
               rgba="1 0 0 1"/>
         <body name="rightpad" pos="0 0.003 0">
           <geom name="{RIGHT_PAD_GEOM}" type="box" pos="0 -0.0015 0"
-                size="0.045 0.0045 0.015" mass="1" friction="2 0.1 0.002"
+                size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}" friction="2 0.1 0.002"
                 solimp="0.95 0.99 0.01" solref="0.01 1" rgba="1 1 1 0.3"/>
         </body>
       </body>
@@ -136,12 +177,12 @@ def compose_xml(task: TaskModel, *, hand_mass: float = 1.0,
         <joint name="l_close" type="slide" axis="0 1 0" range="-0.03 0"
                armature="100" damping="1000"/>
         <geom name="leftclaw_it" type="box" size="0.045 0.003 0.015"
-              mass="0.0162" rgba="0 1 1 1"/>
+              mass="{FINGER_PART_MASS}" rgba="0 1 1 1"/>
         <site name="leftEndEffector" pos="0.045 0 0" size="0.01"
               rgba="1 0 0 1"/>
         <body name="leftpad" pos="0 -0.003 0">
           <geom name="{LEFT_PAD_GEOM}" type="box" pos="0 0.0015 0"
-                size="0.045 0.0045 0.015" mass="0.0162"
+                size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}"
                 friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
                 solref="0.01 1" rgba="0 1 1 0.3"/>
         </body>

@@ -15,6 +15,11 @@ primitives, the original's sizes):
 * ``window_sash_panel`` and ``window_fixed_panel``: one box per pane
   (envelopes of the original's stiles, rails and glass) so the hand cannot
   pass through the window.
+
+Quirk not reproduced: the original reads ``window_handle_pos_init`` from the
+site before ``mj_forward``, i.e. from the previous placement; with a frozen
+task vector (MT1's usual setting) that equals the current one, which is what
+is used here. It only enters the reach margin.
 """
 
 import jax.numpy as jnp
@@ -63,11 +68,16 @@ _WORLDBODY = """
 """
 
 _HANDLE_GEOMS = ("window_handle", "window_handle_top", "window_handle_bottom")
+# Only the hand's leading colliders are paired: the right finger is 0.1 m
+# further from the window than the left one.
+_LEAD = scene.LEADING_HAND_GEOMS
 _PAIRS = (
-    tuple((h, g) for h in _HANDLE_GEOMS for g in scene.HAND_GEOMS) +
-    (("window_sash_stile", "window_post_r"),) +
-    tuple((p, g) for p in ("window_sash_panel", "window_fixed_panel")
-          for g in scene.HAND_GEOMS))
+    scene.hand_pairs("window_handle", _LEAD) +
+    scene.hand_pairs("window_handle_bottom", _LEAD) +
+    scene.hand_pairs("window_handle_top", (scene.HAND_BASE_GEOM,)) +
+    (("window_sash_stile", "window_post_r", scene.OBJECT_CONTACT),) +
+    scene.hand_pairs("window_sash_panel", _LEAD) +
+    scene.hand_pairs("window_fixed_panel", _LEAD))
 
 
 class WindowOpen(base.SawyerEnv):
@@ -82,13 +92,12 @@ class WindowOpen(base.SawyerEnv):
   def task_model(cls):
     return scene.TaskModel(worldbody=_WORLDBODY, contact_pairs=_PAIRS)
 
-  def _reset_objects(self, model, data, task_vector):
-    qpos = data.qpos.at[self.qpos_adr("window_slide")].set(0.0)
-    qvel = data.qvel.at[self.qvel_adr("window_slide")].set(0.0)
-    data = base.mjx.forward(model, data.replace(qpos=qpos, qvel=qvel))
-    return data, {"target_pos": task_vector + jnp.asarray(TARGET_OFFSET),
-                  "obj_init_pos": task_vector,
-                  "handle_init": self.site_pos(data, "handleOpenStart")}
+  def _task_info(self, data, task_vector):
+    # window_handle_pos_init: the handle with the window at task_vector and
+    # the sash closed (see the module docstring on the original's quirk).
+    return {"target_pos": task_vector + jnp.asarray(TARGET_OFFSET),
+            "obj_init_pos": task_vector,
+            "handle_init": self.site_pos(data, "handleOpenStart")}
 
   def _object_obs(self, data):
     return jnp.concatenate([self.site_pos(data, "handleOpenStart"),

@@ -1,0 +1,97 @@
+"""button-press, drawer-open, window-open: registry, rewards, solvability.
+
+Per task, one compiled rollout (20 envs x 150 steps, ``policies.task_rollout``)
+serves the scripted and the random policy; hand-built states are scored with
+``SawyerEnv.evaluate`` after ``mjx.kinematics``.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from mujoco import mjx
+
+import mrn_jax.envs as envs
+from mrn_jax.envs import metaworld
+from mrn_jax.envs.metaworld import policies, scene
+
+NUM_ENVS, NUM_STEPS = 20, 150
+TASKS = ("button-press", "drawer-open", "window-open")
+
+
+def test_registered_with_aliases():
+  names = envs.list_tasks()
+  for task in TASKS:
+    assert task in names
+    for alias in (f"{task}-v2", f"{task}-v3"):
+      assert envs.get_spec(alias).name == task
+      assert envs.get_spec(alias).family == "metaworld"
+  config = envs.task_config("drawer-open-v3")
+  assert config.episode_length == 500 and config.goal_observable is False
+
+
+def _joint_and_hand(task, task_vector):
+  """(object joint, qpos at the goal, hand position at the object) per task."""
+  x, y, z = task_vector
+  if task == "button-press":
+    # Button front at the hole (box y - 0.1) after 0.093 m; tcp on it.
+    obj = np.array([x, y - 0.1, z])
+    return "btnbox_joint", -0.093, obj + np.array([0, 0, 0.045])
+  if task == "drawer-open":
+    # Handle (x, 0.73 - 0.19, 0.09) = target; hand body on the handle.
+    return "goal_slidey", -0.19, np.array([x, y - 0.36, z + 0.09])
+  # Sash open by 0.2: handle 0.04 short of the target; tcp on the handle.
+  handle = np.array([x - 0.04 + 0.2, y - 0.095, z])
+  return "window_slide", 0.2, handle + np.array([0, 0, 0.045])
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_reward_at_hand_built_states(task):
+  env = metaworld.TASKS[task](metaworld.base.default_config())
+  task_vector = np.array(env.TASK_LOW) * 0.3 + np.array(env.TASK_HIGH) * 0.7
+  joint, q_goal, hand_goal = _joint_and_hand(task, task_vector)
+  qadr = env.qpos_adr(joint)
+
+  def score(object_q, hand_pos, use_built):
+    state = env.reset_to_task(jax.random.PRNGKey(0), jnp.asarray(task_vector))
+    qpos = state.data.qpos.at[qadr].set(object_q)
+    hand = hand_pos - jnp.asarray(scene.HAND_ORIGIN)
+    qpos = jnp.where(use_built, qpos.at[:3].set(hand), state.data.qpos)
+    data = mjx.kinematics(env.model_for(state.info),
+                          state.data.replace(qpos=qpos))
+    _, reward, success, _ = env.evaluate(data, state.info, state.obs[:18],
+                                         jnp.zeros(4))
+    return reward, success
+
+  rewards, successes = jax.jit(jax.vmap(score))(
+      jnp.array([q_goal, 0.0]), jnp.asarray(np.stack([hand_goal] * 2)),
+      jnp.array([True, False]))
+  assert float(successes[0]) == 1.0
+  assert float(rewards[0]) == pytest.approx(10.0, abs=1e-3)  # the maximum
+  assert float(successes[1]) == 0.0  # the reset state: untouched
+  assert float(rewards[1]) < 2.0
+
+
+@pytest.fixture(scope="module", params=TASKS)
+def task_runs(request):
+  _, run = policies.task_rollout(request.param)
+  random_actions = jax.random.uniform(jax.random.PRNGKey(3),
+                                      (NUM_STEPS, NUM_ENVS, 4), minval=-1.0,
+                                      maxval=1.0)
+  scripted = run(jax.random.PRNGKey(1), jnp.ones(NUM_ENVS), random_actions)
+  random = run(jax.random.PRNGKey(2), jnp.zeros(NUM_ENVS), random_actions)
+  return request.param, jax.tree.map(np.asarray, (scripted, random))
+
+
+def test_scripted_policy_solves_task(task_runs):
+  task, (scripted, _) = task_runs
+  success = scripted["success"].max(axis=0)  # success at any step
+  assert success.mean() >= 0.9, (task, success)
+  assert np.all(np.isfinite(scripted["obs"]))
+  assert np.all(scripted["reward"] >= 0) and np.all(scripted["reward"] <= 10)
+
+
+def test_random_policy_fails(task_runs):
+  task, (_, random) = task_runs
+  assert random["success"].max(axis=0).mean() <= 0.05, task
+  assert np.all(np.isfinite(random["obs"]))
