@@ -136,7 +136,11 @@ def test_hand_reset_is_settled(rollout):
   """
   _, out = rollout
   drift = np.abs(out["obs"][:, 4, :18] - out["obs"][0, 4, :18])
-  assert drift.max() < 5e-4
+  assert drift[:, 0:4].max() < 5e-4  # hand and gripper
+  # The button's spring (0.25 N at q = 0) settles it into its soft limit by
+  # under a millimetre, in the original as well (its qpos is set after the
+  # hand reset).
+  assert drift.max() < 1e-3
 
 
 def test_task_vectors_drawn_from_range(rollout):

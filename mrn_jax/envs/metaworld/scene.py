@@ -22,9 +22,12 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
-  explicit ``<pair>`` elements: the pads against the table, plus the task's
-  pairs. Solver: Newton, few iterations, pyramidal cone (the original uses 50
-  iterations, tolerance 1e-10, elliptic cone).
+  the task's explicit ``<pair>`` elements. The hand is not paired with the
+  table: the mocap floor (z >= 0.05) keeps the finger tips (0.045 below the
+  hand) above it; a task whose objects rest on the table pairs them with
+  ``TABLE_GEOM`` itself (and may add ``(pad, TABLE_GEOM)`` pairs).
+* Solver: Newton, 4 iterations, 8 line-search iterations, pyramidal cone
+  (the original: 50 iterations, tolerance 1e-10, elliptic cone).
 
 A task adds bodies to ``<worldbody>`` and names the geom pairs that may touch.
 """
@@ -120,8 +123,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
   """
-  pairs = [(pad, TABLE_GEOM) for pad in FINGER_GEOMS]
-  pairs += list(task.contact_pairs)
+  pairs = list(task.contact_pairs)
   pair_xml = "\n    ".join(
       f'<pair geom1="{p[0]}" geom2="{p[1]}" {p[2] if len(p) > 2 else ""}/>'
       for p in pairs)
