@@ -255,7 +255,6 @@ def train(config, workdir: str, *, progress_bar=None,
 
   trainer = Trainer(config)
   bar = config.progress_bar if progress_bar is None else progress_bar
-  log = logger_lib.RunLogger(workdir, config, config.num_train_steps, bar)
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   ts = trainer.init_state(jax.random.PRNGKey(config.seed))
   eval_key = jax.random.PRNGKey(config.seed + 1_000_003)
@@ -263,6 +262,9 @@ def train(config, workdir: str, *, progress_bar=None,
   if restored is not None:
     ts = restored
   step = int(ts.env_steps)
+  log = logger_lib.RunLogger(workdir, config, config.num_train_steps, bar,
+                             resume_step=step if restored is not None else None)
+  eval_key = jax.random.fold_in(eval_key, step)
   last = {}
   if step == 0:
     last = _host(trainer.run_eval(ts, eval_key))

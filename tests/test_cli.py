@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 
-import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -23,29 +22,39 @@ def _rows(workdir):
     return list(csv.DictReader(f))
 
 
-@pytest.mark.slow
-def test_sac_cli_run_writes_csv_and_resumes(tmp_path):
+def test_sac_cli_run_on_cheetah_writes_the_run_directory(tmp_path):
   workdir = str(tmp_path / "run")
-  cache = str(tmp_path / "cache")
-  common = ["--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
-            f"--compilation_cache={cache}", "--config.progress_bar=False",
-            "--config.log_frequency=250", "--config.eval_frequency=500",
-            "--config.num_seed_steps=250", "--config.replay_capacity=1000"]
-  first = _cli(*common, "--config.num_train_steps=500")
-  assert first.returncode == 0, first.stderr[-3000:]
-  assert "true return" in first.stdout
+  out = _cli("--config", "experiments/configs/sac.py:tiny", "--workdir",
+             workdir, "--compilation_cache=", "--config.progress_bar=False",
+             "--config.log_frequency=250", "--config.eval_frequency=500",
+             "--config.num_seed_steps=250", "--config.num_train_steps=500")
+  assert out.returncode == 0, out.stderr[-3000:]
+  assert "true return" in out.stdout
   rows = _rows(workdir)
   assert [int(r["step"]) for r in rows] == [0, 250, 500]
   assert float(rows[-1]["training/updates_fraction"]) == 1.0
+  assert float(rows[-1]["training/critic_loss"]) > 0
   assert rows[-1]["eval/episode_return"] != ""
   config = json.load(open(os.path.join(workdir, "config.json")))
-  assert config["algo"] == "sac" and config["num_train_steps"] == 500
+  assert config["algo"] == "sac" and config["task"] == "cheetah_run"
+  assert os.listdir(os.path.join(workdir, "tb"))
   assert os.listdir(os.path.join(workdir, "checkpoints"))
 
-  second = _cli(*common, "--config.num_train_steps=750")
+
+def test_relaunch_resumes_from_the_checkpoint(tmp_path):
+  workdir = str(tmp_path / "run")
+  common = ["--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
+            f"--compilation_cache={tmp_path / 'cache'}",
+            "--config.task=point_probe", "--config.env_overrides.episode_length=50",
+            "--config.progress_bar=False", "--config.log_frequency=100",
+            "--config.eval_frequency=200", "--config.checkpoint_frequency=100",
+            "--config.num_seed_steps=100", "--config.replay_capacity=1000"]
+  first = _cli(*common, "--config.num_train_steps=200")
+  assert first.returncode == 0, first.stderr[-3000:]
+  second = _cli(*common, "--config.num_train_steps=400")
   assert second.returncode == 0, second.stderr[-3000:]
   steps = [int(r["step"]) for r in _rows(workdir)]
-  assert steps == [0, 250, 500, 750], steps  # resumed at 500, not restarted
+  assert steps == [0, 100, 200, 300, 400], steps  # resumed at 200
 
 
 def test_cli_rejects_bad_config_before_compiling():
