@@ -107,7 +107,6 @@ def _update_problem(size):
 
 
 def bench_updates(results, repeats):
-  import optax
   from mrn_jax import meta, reward
   rate = matmul_rate(repeats)
   results["matmul_gflops"] = rate / 1e9
@@ -152,7 +151,6 @@ def bench_updates(results, repeats):
     print(f"  meta_update {size:9s}: {1e3 * t_meta:7.1f} ms = "
           f"{t_meta / t_critic:.2f}× one critic update "
           f"({1e3 * t_critic:.1f} ms)", flush=True)
-    del optax
 
 
 # -- end to end --------------------------------------------------------------
