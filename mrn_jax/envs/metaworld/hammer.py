@@ -1,0 +1,117 @@
+"""hammer (Meta-world ``SawyerHammerEnvV3``): pick up a hammer, drive a nail.
+
+Facts from METAWORLD.md (hammer-v3) and the original
+``sawyer_xyz/sawyer_hammer.xml``, ``objects/assets/hammer.xml`` and
+``hammerblock.xml``:
+
+* hammer: free body; handle capsule r 0.02, half-length 0.14 along x (mass
+  0.1); head at x = 0.16: a bar r 0.026 along x (0.2) and four discs along y,
+  r 0.02 at y = +-0.026 (0.1 each) and r 0.038 at y = +-0.056 (0.3 each);
+  total 1.1 kg; collision solref 0.01, solimp 0.99 0.99 0.01;
+* block body ``box`` at (0.24, 0.85, 0) (fixed); nail ``nail_link`` at
+  box + (0, -0.21, 0.11) on ``NailSlideJoint`` (slide along +y, range
+  [0, 0.1], damping 2, armature 0.001); nail head disc r 0.03 half 0.009;
+* hammer qpos[9:12] = rand_vec ~ U((-.1, .4, 0), (.1, .5, 0));
+  target = box + (0, -0.11, 0.11) = (0.24, 0.74, 0.11);
+* obs[4:7] = ``hammer`` body position, [7:11] its xquat (w, x, y, z),
+  [11:14] = ``nail_link`` position, [14:18] its xquat;
+* reward and success as :func:`hammer_reward`.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from mrn_jax.envs.metaworld import rewards
+
+HAND_INIT_POS = (0.0, 0.4, 0.2)
+OBJ_LOW = (-0.1, 0.4, 0.0)
+OBJ_HIGH = (0.1, 0.5, 0.0)
+GOAL_LOW = (0.2399, 0.7399, 0.109)
+GOAL_HIGH = (0.2401, 0.7401, 0.111)
+BOX_POS = (0.24, 0.85, 0.0)
+TARGET_POS = (0.24, 0.74, 0.11)
+HAMMER_HANDLE_LENGTH = 0.14
+NAIL_SUCCESS_QPOS = 0.09
+
+
+def gripper_caging_reward(action, obj_pos, tcp, left_pad_y, right_pad_y,
+                          obj_init_pos, init_tcp, obj_radius,
+                          pad_success_thresh, xz_thresh,
+                          desired_gripper_effort=1.0, high_density=False):
+  """The base ``SawyerXYZEnv._gripper_caging_reward`` (METAWORLD.md, hammer).
+
+  ``medium_density`` and ``object_reach_radius`` are not used by hammer's call
+  and are left out.
+  """
+  pad_y = jnp.stack([left_pad_y, right_pad_y])
+  pad_to_obj = jnp.abs(pad_y - obj_pos[1])
+  pad_to_obj_init = jnp.abs(pad_y - obj_init_pos[1])
+  caging_lr_margin = jnp.abs(pad_to_obj_init - pad_success_thresh)
+  caging_l = rewards.tolerance(pad_to_obj[0],
+                               bounds=(obj_radius, pad_success_thresh),
+                               margin=caging_lr_margin[0])
+  caging_r = rewards.tolerance(pad_to_obj[1],
+                               bounds=(obj_radius, pad_success_thresh),
+                               margin=caging_lr_margin[1])
+  caging_y = rewards.hamacher_product(caging_l, caging_r)
+  xz = jnp.array([0, 2])
+  caging_xz_margin = (jnp.linalg.norm(obj_init_pos[xz] - init_tcp[xz])
+                      - xz_thresh)
+  caging_xz = rewards.tolerance(jnp.linalg.norm(tcp[xz] - obj_pos[xz]),
+                                bounds=(0.0, xz_thresh),
+                                margin=caging_xz_margin)
+  closed = (jnp.minimum(jnp.maximum(0.0, action[-1]), desired_gripper_effort)
+            / desired_gripper_effort)
+  caging = rewards.hamacher_product(caging_y, caging_xz)
+  gripping = jnp.where(caging > 0.97, closed, 0.0)
+  caging_and_gripping = rewards.hamacher_product(caging, gripping)
+  if high_density:
+    caging_and_gripping = (caging_and_gripping + caging) / 2.0
+  return caging_and_gripping
+
+
+def hammer_success(nail_qpos):
+  """1.0 when ``NailSlideJoint`` qpos > 0.09 (independent of the reward)."""
+  return (jnp.asarray(nail_qpos) > NAIL_SUCCESS_QPOS).astype(jnp.float32)
+
+
+def hammer_reward(obs, action, tcp, left_pad_y, right_pad_y, obj_init_pos,
+                  init_tcp, nail_qpos, target_pos=TARGET_POS):
+  """The v2 hammer reward (``SawyerHammerEnvV3.compute_reward``).
+
+  Args:
+    obs: the clipped 39-d observation (hammer at obs[4:7], quat obs[7:11]).
+    action: the 4-d action (a[3] enters the gripping term).
+    tcp: (3,) mean of the two end-effector sites.
+    left_pad_y, right_pad_y: y of the ``leftpad`` / ``rightpad`` bodies.
+    obj_init_pos: (3,) hammer position drawn at reset (z = 0).
+    init_tcp: (3,) tcp at reset.
+    nail_qpos: ``NailSlideJoint`` position.
+    target_pos: (3,) (0.24, 0.74, 0.11).
+
+  Returns:
+    (reward, success, terms): reward = (2 grab + 6 in_place) quat_r, set to
+    10 when the nail is in (qpos > 0.09) and the reward exceeds 5.
+  """
+  target_pos = jnp.asarray(target_pos)
+  hand = obs[0:3]
+  hammer = obs[4:7]
+  head = hammer + jnp.array([0.16, 0.06, 0.0])
+  threshed_x = jnp.where(jnp.abs(hammer[0] - hand[0])
+                         < HAMMER_HANDLE_LENGTH / 2.0, hand[0], hammer[0])
+  hammer_threshed = hammer.at[0].set(threshed_x)
+  quat_error = jnp.linalg.norm(obs[7:11] - jnp.array([1.0, 0.0, 0.0, 0.0]))
+  reward_quat = jnp.maximum(1.0 - quat_error / 0.4, 0.0)
+  grab = gripper_caging_reward(
+      action, hammer_threshed, tcp, left_pad_y, right_pad_y, obj_init_pos,
+      init_tcp, obj_radius=0.015, pad_success_thresh=0.02, xz_thresh=0.01,
+      high_density=True)
+  lifted = (head[2] > 0.02).astype(jnp.float32)
+  in_place = 0.1 * lifted + 0.9 * rewards.tolerance(
+      jnp.linalg.norm(target_pos - head), bounds=(0.0, 0.02), margin=0.2)
+  reward = (2.0 * grab + 6.0 * in_place) * reward_quat
+  success = hammer_success(nail_qpos)
+  reward = jnp.where((success > 0) & (reward > 5.0), 10.0, reward)
+  return reward, success, {"grasp_reward": grab, "in_place_reward": in_place,
+                           "quat_reward": reward_quat}
