@@ -31,3 +31,6 @@ for _name, _cls in TASKS.items():
 
 __all__ = ["SawyerEnv", "ButtonPress", "DrawerOpen", "WindowOpen", "TASKS",
            "register_task"]
+from mrn_jax.envs.metaworld import door_open  # registers door-open
+from mrn_jax.envs.metaworld import sweep_into  # registers sweep-into
+from mrn_jax.envs.metaworld import hammer  # registers hammer

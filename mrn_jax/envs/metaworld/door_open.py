@@ -7,18 +7,23 @@ Facts from METAWORLD.md (door-open-v3) and the original
   target = door + (-0.3, -0.45, 0); ``doorjoint`` (hinge about z, range
   [-2, 0], damping 2, armature 0.001) starts at 0;
 * obs[4:7] = position of the ``handle`` geom; obs[7:11] its orientation as
-  scipy ``Rotation.as_quat()`` (x, y, z, w). The original handle is a mesh,
-  so MuJoCo moved its frame to the mesh's inertial frame: (0.3757, -0.1071, 0)
-  with quat (0.1512, 0.6908, -0.1506, 0.6909) in ``door_link`` (read from the
-  compiled original model); our ``handle`` site carries that frame;
+  scipy ``Rotation.as_quat()`` (x, y, z, w), see ``base.mat_to_quat_xyzw``.
+  The original handle is a mesh, so MuJoCo moved its frame to the mesh's
+  inertial frame: (0.3757, -0.1071, 0) with quat (0.1512, 0.6908, -0.1506,
+  0.6909) in ``door_link`` (read from the compiled original model); our
+  ``handle`` site carries that frame;
 * reward (v2 family) and success as :func:`door_open_reward`.
 """
 
 from __future__ import annotations
 
+import os
+import xml.etree.ElementTree as ET
+
 import jax.numpy as jnp
 
-from mrn_jax.envs.metaworld import rewards
+from mrn_jax.envs import registry
+from mrn_jax.envs.metaworld import base, rewards, scene
 
 HAND_INIT_POS = (0.0, 0.6, 0.2)
 OBJ_LOW = (0.0, 0.85, 0.15)
@@ -27,37 +32,6 @@ GOAL_LOW = (-0.3, 0.4, 0.1499)
 GOAL_HIGH = (-0.2, 0.5, 0.1501)
 TARGET_OFFSET = (-0.3, -0.45, 0.0)
 SUCCESS_X_DIST = 0.08
-
-
-def scipy_quat_from_matrix(mat: jnp.ndarray) -> jnp.ndarray:
-  """Rotation matrix -> quaternion (x, y, z, w), exactly as scipy does it.
-
-  scipy's ``Rotation.from_matrix(m).as_quat()`` (Shepperd's method) picks the
-  largest of (m00, m11, m22, trace) and makes that component positive; the
-  sign convention matters because door-open and sweep-into put this
-  quaternion in the observation (METAWORLD.md, "Quaternion order differs").
-
-  Args:
-    mat: (..., 3, 3) rotation matrices.
-
-  Returns:
-    (..., 4) unit quaternions in scipy's (x, y, z, w) order.
-  """
-  m = mat
-  trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-  decision = jnp.stack([m[..., 0, 0], m[..., 1, 1], m[..., 2, 2], trace], -1)
-  choice = jnp.argmax(decision, axis=-1)[..., None]
-  q0 = jnp.stack([1 - trace + 2 * m[..., 0, 0], m[..., 1, 0] + m[..., 0, 1],
-                  m[..., 2, 0] + m[..., 0, 2], m[..., 2, 1] - m[..., 1, 2]], -1)
-  q1 = jnp.stack([m[..., 1, 0] + m[..., 0, 1], 1 - trace + 2 * m[..., 1, 1],
-                  m[..., 2, 1] + m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0]], -1)
-  q2 = jnp.stack([m[..., 2, 0] + m[..., 0, 2], m[..., 2, 1] + m[..., 1, 2],
-                  1 - trace + 2 * m[..., 2, 2], m[..., 1, 0] - m[..., 0, 1]], -1)
-  q3 = jnp.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
-                  m[..., 1, 0] - m[..., 0, 1], 1 + trace], -1)
-  quat = jnp.where(choice == 0, q0,
-                   jnp.where(choice == 1, q1, jnp.where(choice == 2, q2, q3)))
-  return quat / jnp.linalg.norm(quat, axis=-1, keepdims=True)
 
 
 def door_open_success(obs: jnp.ndarray, target_pos: jnp.ndarray) -> jnp.ndarray:
@@ -107,3 +81,65 @@ def door_open_reward(obs: jnp.ndarray, action: jnp.ndarray,
   reward = jnp.where(success > 0, 10.0, reward)
   return reward, {"grasp_reward": grab, "near_object": ready,
                   "in_place_reward": opened}
+
+
+def worldbody_xml(filename: str) -> str:
+  """The children of ``<worldbody>`` in one of this folder's object files."""
+  root = ET.parse(os.path.join(os.path.dirname(__file__), filename)).getroot()
+  return "\n".join(ET.tostring(child, encoding="unicode")
+                   for child in root.find("worldbody"))
+
+
+# Contact parameters of each pair: MuJoCo's mix of the two original geoms
+# (condim and friction the larger, solref/solimp the mean). Pads: condim 4,
+# friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01; door colliders
+# (class dl_col): condim 3, friction 1 0.005 0.0001, solref 0.01 1, solimp
+# 0.99 0.99 0.01; gripper base: MuJoCo defaults.
+PAD_OBJECT = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
+              'solimp="0.97 0.99 0.01"')
+BASE_OBJECT = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
+               'solref="0.015 1" solimp="0.945 0.97 0.0055"')
+_PAIRS = tuple(
+    (pad, obj, PAD_OBJECT) for pad in scene.FINGER_GEOMS
+    for obj in ("handle_grip", "handle_stem", "door_plate")) + tuple(
+        (scene.HAND_BASE_GEOM, obj, BASE_OBJECT)
+        for obj in ("handle_grip", "door_plate"))
+
+
+class DoorOpen(base.SawyerEnv):
+  """Pull the door open until the handle is within 0.08 (x) of the target."""
+
+  HAND_INIT_POS = HAND_INIT_POS
+  TASK_LOW = OBJ_LOW
+  TASK_HIGH = OBJ_HIGH
+  GOAL_LOW = GOAL_LOW
+  GOAL_HIGH = GOAL_HIGH
+  MOVABLE_BODY = "door"
+
+  @classmethod
+  def task_model(cls):
+    return scene.TaskModel(worldbody=worldbody_xml("door_open.xml"),
+                           contact_pairs=_PAIRS)
+
+  def _reset_objects(self, model, data, task_vector):
+    """Door at the task vector (``MOVABLE_BODY``), ``doorjoint`` = 0."""
+    adr, vadr = self.qpos_adr("doorjoint"), self.qvel_adr("doorjoint")
+    data = data.replace(qpos=data.qpos.at[adr].set(0.0),
+                        qvel=data.qvel.at[vadr].set(0.0))
+    data = base.mjx.forward(model, data)
+    target = task_vector[:3] + jnp.asarray(TARGET_OFFSET)
+    return data, {"target_pos": target}
+
+  def _object_obs(self, data):
+    site = self._mj_model.site("handle").id
+    quat = base.mat_to_quat_xyzw(data.site_xmat[site])
+    return jnp.concatenate([data.site_xpos[site], quat, jnp.zeros(7)])
+
+  def _reward(self, obs, data, info, action):
+    theta = data.qpos[self.qpos_adr("doorjoint")]
+    reward, terms = door_open_reward(obs, action, info["target_pos"], theta)
+    return reward, door_open_success(obs, info["target_pos"]), terms
+
+
+registry.register("door-open", DoorOpen, base.default_config,
+                  family="metaworld", aliases=("door-open-v2", "door-open-v3"))

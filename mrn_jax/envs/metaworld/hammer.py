@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from mrn_jax.envs.metaworld import rewards
+from mrn_jax.envs import registry
+from mrn_jax.envs.metaworld import base, rewards, scene
+from mrn_jax.envs.metaworld.door_open import worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.4, 0.2)
 OBJ_LOW = (-0.1, 0.4, 0.0)
@@ -115,3 +117,67 @@ def hammer_reward(obs, action, tcp, left_pad_y, right_pad_y, obj_init_pos,
   reward = jnp.where((success > 0) & (reward > 5.0), 10.0, reward)
   return reward, success, {"grasp_reward": grab, "in_place_reward": in_place,
                            "quat_reward": reward_quat}
+
+
+# Contact parameters: MuJoCo's mix of the original geoms' (condim, friction the
+# larger; solref, solimp the mean). Hammer, nail and block (class hmr_col):
+# condim 3, friction 1 0.005 0.0001, solref 0.01 1, solimp 0.99 0.99 0.01;
+# pads: condim 4, friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01;
+# table: MuJoCo defaults.
+_PAD_HAMMER = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
+               'solimp="0.97 0.99 0.01"')
+_HAMMER_TABLE = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
+                 'solref="0.015 1" solimp="0.945 0.97 0.0055"')
+_HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
+                'solref="0.01 1" solimp="0.99 0.99 0.01"')
+_PAIRS = (
+    tuple(("HammerHandle", pad, _PAD_HAMMER) for pad in scene.FINGER_GEOMS) +
+    tuple((part, scene.TABLE_GEOM, _HAMMER_TABLE)
+          for part in ("HammerHandle", "HammerHead", "HammerHeadBack")) +
+    (("HammerHead", "nail_head", _HAMMER_NAIL),
+     ("HammerHead", "block", _HAMMER_NAIL)))
+
+
+class Hammer(base.SawyerEnv):
+  """Pick up the hammer and drive the nail 0.09 m in."""
+
+  HAND_INIT_POS = HAND_INIT_POS
+  TASK_LOW = OBJ_LOW
+  TASK_HIGH = OBJ_HIGH
+  GOAL_LOW = GOAL_LOW
+  GOAL_HIGH = GOAL_HIGH
+
+  @classmethod
+  def task_model(cls):
+    return scene.TaskModel(worldbody=worldbody_xml("hammer.xml"),
+                           contact_pairs=_PAIRS)
+
+  def _reset_objects(self, model, data, task_vector):
+    """``_set_hammer_xyz(rand_vec)``: position set, orientation kept, at rest.
+
+    As in the original, the hammer keeps the orientation it settled to during
+    the hand reset and starts at z = 0 (half sunk into the table; the contact
+    lifts it in the first steps).
+    """
+    adr, vadr = self.qpos_adr("hammer_joint"), self.qvel_adr("hammer_joint")
+    data = data.replace(qpos=data.qpos.at[adr:adr + 3].set(task_vector[:3]),
+                        qvel=data.qvel.at[vadr:vadr + 6].set(0.0))
+    data = base.mjx.forward(model, data)
+    return data, {"target_pos": self.site_pos(data, "goal"),
+                  "obj_init_pos": task_vector[:3]}
+
+  def _object_obs(self, data):
+    return jnp.concatenate([
+        self.body_pos(data, "hammer"), self.body_quat(data, "hammer"),
+        self.body_pos(data, "nail_link"), self.body_quat(data, "nail_link")])
+
+  def _reward(self, obs, data, info, action):
+    return hammer_reward(
+        obs, action, self.tcp_center(data), self.body_pos(data, "leftpad")[1],
+        self.body_pos(data, "rightpad")[1], info["obj_init_pos"],
+        info["init_tcp"], data.qpos[self.qpos_adr("NailSlideJoint")],
+        info["target_pos"])
+
+
+registry.register("hammer", Hammer, base.default_config, family="metaworld",
+                  aliases=("hammer-v2", "hammer-v3"))

@@ -58,3 +58,100 @@ POLICIES = {
     "drawer-open": drawer_open,
     "window-open": window_open,
 }
+
+
+# --- door-open, sweep-into, hammer (metaworld part 2) ----------------------
+# Our own pure, jittable obs -> action policies. They read only the hand,
+# gripper and object slots of the observation (never the goal slot, which the
+# paper's setting zeroes) and emit P-control deltas clipped to [-1, 1].
+
+# door-open: the handle frame at doorjoint = 0 (scipy (x, y, z, w) quaternion)
+# and its offset from the hinge in door_link coordinates (door_open.py).
+_DOOR_HANDLE_QUAT0 = (0.69078, -0.15058, 0.69087, 0.15116)
+# Doorjoint angle at which the handle's x is mid-way through the success
+# window |handle_x - target_x| <= 0.08 (theta in [-1.82, -1.38]); the policy
+# stops pulling there instead of running into the joint limit.
+_DOOR_STOP_ANGLE = -1.6
+
+
+def door_angle_from_obs(obs):
+  """Doorjoint angle from the handle quaternion obs[7:11] (scipy order).
+
+  The handle turns with the door about world z, so q = q_z(theta) * q0.
+  """
+  x, y, z, w = obs[7], obs[8], obs[9], obs[10]
+  x0, y0, z0, w0 = _DOOR_HANDLE_QUAT0
+  # q * conj(q0), Hamilton product in (x, y, z, w) order.
+  rz = w * (-z0) + z * w0 + x * (-y0) - y * (-x0)
+  rw = w * w0 - x * (-x0) - y * (-y0) - z * (-z0)
+  angle = 2.0 * jnp.arctan2(rz, rw)
+  return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))
+
+
+def door_open(obs):
+  """Hook the closed fingers behind the handle bar and pull the door round.
+
+  Phases (as Meta-world's door expert): above the point behind the handle,
+  down to handle height, then chase the handle (which pulls it round); stop
+  once the door angle is inside the success window.
+  """
+  hand = obs[0:3]
+  door = obs[4:7] + jnp.array([-0.05, 0.0, 0.0])
+  far_xy = jnp.linalg.norm(hand[:2] - door[:2]) > 0.12
+  high = jnp.abs(hand[2] - door[2]) > 0.04
+  target = jnp.where(far_xy, door + jnp.array([0.06, 0.02, 0.2]),
+                     jnp.where(high, door + jnp.array([0.06, 0.02, 0.0]),
+                               door))
+  opened = door_angle_from_obs(obs) <= _DOOR_STOP_ANGLE
+  delta = jnp.where(opened, 0.0, _move(hand, target, 25.0))
+  return jnp.concatenate([delta, jnp.ones(1)])
+
+
+_SWEEP_HOLE = (0.0, 0.84, 0.02)
+
+
+def sweep_into(obs):
+  """Above the puck, down onto it, close the fingers, drag it to the hole."""
+  hand = obs[0:3]
+  puck = obs[4:7]
+  grip_point = puck + jnp.array([-0.005, 0.0, 0.01])
+  far_xy = jnp.linalg.norm(hand[:2] - grip_point[:2]) > 0.04
+  high = jnp.abs(hand[2] - grip_point[2]) > 0.04
+  target = jnp.where(far_xy, grip_point + jnp.array([0.0, 0.0, 0.3]),
+                     jnp.where(high, grip_point, jnp.array(_SWEEP_HOLE)))
+  near = (jnp.linalg.norm(hand[:2] - puck[:2]) <= 0.04) & (
+      jnp.abs(hand[2] - puck[2]) <= 0.15)
+  grab = jnp.where(near, 0.7, -1.0)
+  return jnp.concatenate([_move(hand, target, 25.0), grab[None]])
+
+
+# Where the hand drives the held hammer: the handle is gripped 0.04 behind the
+# hammer origin, so the head's +y face comes down the nail's line (x 0.24,
+# z 0.11) and pushes the nail head along +y.
+_HAMMER_SWING_POINT = (0.05, 0.71, 0.16)
+
+
+def hammer(obs):
+  """Grasp the handle near its end, lift, line up with the nail, push."""
+  hand = obs[0:3]
+  grip_point = obs[4:7] + jnp.array([-0.04, 0.0, -0.01])
+  goal = jnp.array(_HAMMER_SWING_POINT)
+  far_xy = jnp.linalg.norm(hand[:2] - grip_point[:2]) > 0.04
+  low_hammer = grip_point[2] < 0.03
+  high = (jnp.abs(hand[2] - grip_point[2]) > 0.05) & low_hammer
+  off_plane = jnp.linalg.norm(hand[jnp.array([0, 2])]
+                              - goal[jnp.array([0, 2])]) > 0.02
+  target = jnp.where(
+      far_xy, grip_point + jnp.array([0.0, 0.0, 0.1]),
+      jnp.where(high, grip_point + jnp.array([0.0, 0.0, 0.03]),
+                jnp.where(off_plane, jnp.array([goal[0], hand[1], goal[2]]),
+                          goal)))
+  grab = jnp.where(far_xy | (jnp.abs(hand[2] - grip_point[2]) > 0.1), 0.0, 0.8)
+  return jnp.concatenate([_move(hand, target, 10.0), grab[None]])
+
+
+POLICIES.update({
+    "door-open": door_open,
+    "sweep-into": sweep_into,
+    "hammer": hammer,
+})

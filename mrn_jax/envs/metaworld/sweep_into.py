@@ -17,9 +17,12 @@ Facts from METAWORLD.md (sweep-into-v3) and the original
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
-from mrn_jax.envs.metaworld import rewards
+from mrn_jax.envs import registry
+from mrn_jax.envs.metaworld import base, rewards, scene
+from mrn_jax.envs.metaworld.door_open import worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.6, 0.2)
 OBJ_LOW = (-0.1, 0.6, 0.02)
@@ -110,3 +113,84 @@ def sweep_into_reward(obs, action, tcp, left_pad_y, right_pad_y, obj_init_pos,
   success = (obj_to_target <= TARGET_RADIUS).astype(jnp.float32)
   return reward, success, {"grasp_reward": grasped, "in_place_reward": in_place,
                            "obj_to_target": obj_to_target}
+
+
+_TABLE_TOP = ("top_front", "top_left", "top_right", "top_back")
+# Contact parameters: MuJoCo's mix of the original geoms' (condim, friction the
+# larger; solref, solimp the mean). Puck: condim 4, friction 1 0.1 0.002,
+# solref 0.01 1, solimp 0.99 0.99 0.01; pads: condim 4, friction 2 0.1 0.002,
+# solref 0.01 1, solimp 0.95 0.99 0.01; table: MuJoCo defaults.
+_PUCK_PAD = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
+             'solimp="0.97 0.99 0.01"')
+_PUCK_TABLE = ('condim="4" friction="1 1 0.1 0.002 0.002" solref="0.015 1" '
+               'solimp="0.945 0.97 0.0055"')
+_PAD_TABLE = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.015 1" '
+              'solimp="0.925 0.97 0.0055"')
+_PUCK_BASE = ('condim="4" friction="1 1 0.1 0.002 0.002" solref="0.015 1" '
+              'solimp="0.945 0.97 0.0055"')
+_PAIRS = (
+    tuple(("objGeom", top, _PUCK_TABLE)
+          for top in _TABLE_TOP + (scene.TABLE_GEOM,)) +
+    tuple(("objGeom", pad, _PUCK_PAD) for pad in scene.FINGER_GEOMS) +
+    (("objGeom", scene.HAND_BASE_GEOM, _PUCK_BASE),) +
+    tuple((pad, top, _PAD_TABLE) for pad in scene.FINGER_GEOMS
+          for top in _TABLE_TOP))
+
+
+class SweepInto(base.SawyerEnv):
+  """Sweep the puck into the hole at (0, 0.84) in the table top."""
+
+  HAND_INIT_POS = HAND_INIT_POS
+  TASK_LOW = OBJ_LOW + GOAL_LOW
+  TASK_HIGH = OBJ_HIGH + GOAL_HIGH
+  GOAL_LOW = GOAL_LOW
+  GOAL_HIGH = GOAL_HIGH
+
+  @classmethod
+  def task_model(cls):
+    return scene.TaskModel(worldbody=worldbody_xml("sweep_into.xml"),
+                           contact_pairs=_PAIRS)
+
+  def sample_task_vector(self, rng):
+    """``rand_vec``, redrawn while the puck is within 0.15 of the hole."""
+    low, high = jnp.asarray(self.TASK_LOW), jnp.asarray(self.TASK_HIGH)
+    hole = jnp.asarray(TARGET_POS[:2])
+
+    def draw(key):
+      return jax.random.uniform(key, low.shape, minval=low, maxval=high)
+
+    def too_close(carry):
+      return jnp.linalg.norm(carry[1][:2] - hole) < MIN_START_DIST
+
+    def redraw(carry):
+      key, _ = carry
+      key, sub = jax.random.split(key)
+      return key, draw(sub)
+
+    key, sub = jax.random.split(rng)
+    return jax.lax.while_loop(too_close, redraw, (key, draw(sub)))[1]
+
+  def _reset_objects(self, model, data, task_vector):
+    """Puck at (rand_vec xy, its settled height), at rest."""
+    adr, vadr = self.qpos_adr("objjoint"), self.qvel_adr("objjoint")
+    settled_z = self.body_pos(data, "obj")[2]
+    obj_init_pos = jnp.concatenate([task_vector[:2], settled_z[None]])
+    data = data.replace(qpos=data.qpos.at[adr:adr + 3].set(obj_init_pos),
+                        qvel=data.qvel.at[vadr:vadr + 6].set(0.0))
+    data = base.mjx.forward(model, data)
+    return data, {"target_pos": jnp.asarray(TARGET_POS),
+                  "obj_init_pos": obj_init_pos}
+
+  def _object_obs(self, data):
+    quat = base.mat_to_quat_xyzw(self.geom_xmat(data, "objGeom"))
+    return jnp.concatenate([self.body_pos(data, "obj"), quat, jnp.zeros(7)])
+
+  def _reward(self, obs, data, info, action):
+    return sweep_into_reward(
+        obs, action, self.tcp_center(data), self.body_pos(data, "leftpad")[1],
+        self.body_pos(data, "rightpad")[1], info["obj_init_pos"],
+        info["init_tcp"], info["target_pos"])
+
+
+registry.register("sweep-into", SweepInto, base.default_config,
+                  family="metaworld", aliases=("sweep-into-v2", "sweep-into-v3"))
