@@ -1,0 +1,317 @@
+"""door-open, sweep-into and hammer on MJX: rollouts, rewards, contacts.
+
+Each task compiles one function (module-scoped): ``NUM_ENVS`` resets from given
+task vectors, vmapped, then a ``lax.scan`` of ``NUM_STEPS`` steps whose actions
+come from the scripted policy, uniform noise or a task-specific probe,
+chosen by a traced ``mode`` so the three rollouts share the compile.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import mrn_jax.envs as envs
+from mrn_jax.envs import registry
+from mrn_jax.envs.metaworld import door_open, hammer, policies, sweep_into
+
+NUM_ENVS = 20
+NUM_STEPS = 160
+SCRIPTED, RANDOM, PROBE = 0, 1, 2
+# hammer probe: scripted policy until this step (handle grasped and lifted
+# off the table), then straight up at 0.5 cm/step for the remaining steps.
+LIFT_START = 60
+
+
+def _hammer_probe(obs, t):
+  lift = jnp.array([0.0, 0.0, 0.5, 0.8])
+  return jnp.where(t < LIFT_START, policies.hammer(obs), lift)
+
+
+def _still(obs, t):
+  del obs, t
+  return jnp.zeros(4)
+
+
+_PROBES = {"door-open": _still, "sweep-into": _still, "hammer": _hammer_probe}
+
+
+class Rollouts:
+  """One compiled vmapped reset + scan for a task."""
+
+  def __init__(self, name):
+    self.name = name
+    self.env = registry.get_spec(name).env_class(registry.task_config(name))
+    policy, probe = policies.POLICIES[name], _PROBES[name]
+    env = self.env
+
+    def run(task_vectors, key, mode):
+      keys = jax.random.split(key, NUM_ENVS + 1)
+      states = jax.vmap(env.reset_to_task)(keys[1:], task_vectors)
+
+      def body(carry, t):
+        state, key = carry
+        key, sub = jax.random.split(key)
+        noise = jax.random.uniform(sub, (NUM_ENVS, 4), minval=-1.0,
+                                   maxval=1.0)
+        scripted = jax.vmap(policy)(state.obs)
+        probed = jax.vmap(probe, in_axes=(0, None))(state.obs, t)
+        action = jnp.where(mode == SCRIPTED, scripted,
+                           jnp.where(mode == RANDOM, noise, probed))
+        state = jax.vmap(env.step)(state, action)
+        return (state, key), (state.obs, state.reward,
+                              state.metrics["success"])
+
+      _, out = jax.lax.scan(body, (states, keys[0]), jnp.arange(NUM_STEPS))
+      return states.obs, out
+
+    self._run = jax.jit(run)
+    self._cache = {}
+
+  def task_vectors(self, seed):
+    keys = jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS)
+    return jax.vmap(self.env.sample_task_vector)(keys)
+
+  def __call__(self, mode, task_vectors=None, seed=0):
+    """Rollout results as numpy; cached for the default random task draw."""
+    cache_key = (mode, seed)
+    if task_vectors is None and cache_key in self._cache:
+      return self._cache[cache_key]
+    vectors = self.task_vectors(seed) if task_vectors is None else task_vectors
+    obs0, (obs, reward, success) = self._run(
+        vectors, jax.random.PRNGKey(seed + 1), mode)
+    result = dict(obs0=np.asarray(obs0), obs=np.asarray(obs),
+                  reward=np.asarray(reward), success=np.asarray(success),
+                  task_vectors=np.asarray(vectors))
+    if task_vectors is None:
+      self._cache[cache_key] = result
+    return result
+
+
+_SHARED = {}
+
+
+def _shared(name):
+  """One :class:`Rollouts` (one compile) per task for the whole module."""
+  if name not in _SHARED:
+    _SHARED[name] = Rollouts(name)
+  return _SHARED[name]
+
+
+@pytest.fixture(scope="module", params=["door-open", "sweep-into", "hammer"])
+def rollouts(request):
+  return _shared(request.param)
+
+
+# ----- registration ---------------------------------------------------------
+@pytest.mark.parametrize("name", ["door-open", "sweep-into", "hammer"])
+def test_registered_with_aliases(name):
+  assert name in envs.list_tasks()
+  for alias in (f"{name}-v2", f"{name}-v3"):
+    assert registry.resolve_name(alias) == name
+  assert registry.get_spec(name).family == "metaworld"
+
+
+# ----- rollouts ---------------------------------------------------------------
+def test_reset_and_steps_are_finite(rollouts):
+  out = rollouts(RANDOM)
+  assert out["obs0"].shape == (NUM_ENVS, 39)
+  assert np.isfinite(out["obs0"]).all()
+  assert np.isfinite(out["obs"]).all()
+  assert np.isfinite(out["reward"]).all()
+  assert (out["reward"] >= 0).all() and (out["reward"] <= 10).all()
+  # The previous-frame half of the first obs equals the current frame.
+  np.testing.assert_allclose(out["obs0"][:, 18:36], out["obs0"][:, :18])
+  # Goal hidden in the paper's setting.
+  assert (out["obs"][..., 36:] == 0).all()
+
+
+def test_scripted_policy_solves_task(rollouts):
+  out = rollouts(SCRIPTED)
+  success_rate = out["success"].max(axis=0).mean()
+  assert success_rate >= 0.9, (rollouts.name, success_rate)
+
+
+def test_random_policy_does_not(rollouts):
+  out = rollouts(RANDOM)
+  assert out["success"].max(axis=0).mean() <= 0.1
+
+
+def test_task_vectors_follow_the_original_ranges(rollouts):
+  vectors = rollouts(RANDOM)["task_vectors"]
+  env = rollouts.env
+  assert (vectors >= np.asarray(env.TASK_LOW) - 1e-6).all()
+  assert (vectors <= np.asarray(env.TASK_HIGH) + 1e-6).all()
+  if rollouts.name == "sweep-into":
+    dist = np.linalg.norm(vectors[:, :2] - np.array([0.0, 0.84]), axis=1)
+    assert (dist >= sweep_into.MIN_START_DIST).all()
+
+
+def test_object_observation_at_reset(rollouts):
+  out = rollouts(RANDOM)
+  obs0, vectors = out["obs0"], out["task_vectors"]
+  if rollouts.name == "door-open":
+    # handle = door + (-0.185, -0.1, 0) + handle frame (0.3757, -0.1071, 0).
+    np.testing.assert_allclose(obs0[:, 4:7], vectors + [0.1907, -0.2071, 0.0],
+                               atol=2e-3)
+    # scipy (x, y, z, w) quaternion of the closed door's handle.
+    np.testing.assert_allclose(obs0[:, 7:11],
+                               np.tile([0.6908, -0.1506, 0.6909, 0.1512],
+                                       (NUM_ENVS, 1)), atol=2e-3)
+  elif rollouts.name == "sweep-into":
+    np.testing.assert_allclose(obs0[:, 4:6], vectors[:, :2], atol=1e-5)
+    # resting on the table top (z = 0.05), not at the XML's 0.02.
+    np.testing.assert_allclose(obs0[:, 6], 0.07, atol=2e-3)
+    np.testing.assert_allclose(obs0[:, 7:11],
+                               np.tile([0, 0, 0, 1.0], (NUM_ENVS, 1)),
+                               atol=1e-3)
+  else:
+    np.testing.assert_allclose(obs0[:, 4:7], vectors, atol=1e-5)
+    np.testing.assert_allclose(obs0[:, 11:14],
+                               np.tile([0.24, 0.64, 0.11], (NUM_ENVS, 1)),
+                               atol=1e-5)
+    # the hammer settles on its head: w, x, y, z quaternion near identity.
+    assert (obs0[:, 7] > 0.99).all()
+
+
+def test_hammer_grasp_holds_while_lifting():
+  rollouts = _shared("hammer")
+  obs = rollouts(PROBE)["obs"]
+  hand, head = obs[:, :, 0:3], obs[:, :, 4:7]
+  start, end = LIFT_START, NUM_STEPS - 1
+  offset = hand - head
+  # Held: the hand-hammer offset moves by < 1 cm over the whole lift ...
+  drift = np.linalg.norm(offset[start:end] - offset[start], axis=-1).max(0)
+  assert (drift < 0.01).all(), drift
+  # ... while the hammer goes up with the hand.
+  assert (head[end, :, 2] - head[start, :, 2] > 0.3).all()
+  assert end - start >= 99
+
+
+def test_puck_falls_through_the_hole():
+  rollouts = _shared("sweep-into")
+  vectors = np.tile([0.0, 0.84, 0.02, 0.0, 0.84, 0.02], (NUM_ENVS, 1))
+  out = rollouts(PROBE, task_vectors=jnp.asarray(vectors, jnp.float32))
+  puck_z = out["obs"][:, :, 6]
+  assert (out["obs0"][:, 6] > 0.06).all()  # placed at table-top height
+  # Falls into the 5 cm deep hole and rests on its floor (z = 0).
+  np.testing.assert_allclose(puck_z[-1], 0.02, atol=3e-3)
+  assert (out["success"][-1] == 1).all()
+  assert (out["reward"][-1] == 10).all()
+
+
+# ----- hand-built states for the rewards -------------------------------------
+def _obs(hand=(0, 0.6, 0.2), gripper=1.0, obj=(0, 0, 0), quat=(0, 0, 0, 0)):
+  obs = np.zeros(39, np.float32)
+  obs[0:3], obs[3], obs[4:7], obs[7:11] = hand, gripper, obj, quat
+  return jnp.asarray(obs)
+
+
+def test_door_reward_hand_built():
+  door_pos = np.array([0.05, 0.9, 0.15])
+  target = jnp.asarray(door_pos + np.array(door_open.TARGET_OFFSET))
+  handle = np.array([0.2, 0.7, 0.15])
+  # Closed door, gripper open, hand far above: only the opened term's tail.
+  reward, _ = door_open.door_open_reward(
+      _obs(hand=(0.2, 0.7, 0.5), obj=handle), jnp.array([0, 0, 0, -1.0]),
+      target, 0.0)
+  tail = 0.8 / ((3 * (2 * math.pi / 3 - 0.5) / (math.pi / 3)) ** 2 + 1)
+  np.testing.assert_allclose(reward, 8 * tail, rtol=1e-5)
+  # Hand in place next to the handle, fingers closed, door at 120 degrees:
+  # ready = grab = opened = 1 -> 2 + 8 = 10 without the success override.
+  hand = handle + np.array([-0.05, 0, 0]) + np.array([0.05, 0.03, -0.01])
+  obs = _obs(hand=hand, obj=handle)
+  reward, _ = door_open.door_open_reward(obs, jnp.array([0, 0, 0, 1.0]),
+                                         target, -2 * math.pi / 3)
+  np.testing.assert_allclose(reward, 10.0, rtol=1e-5)
+  assert door_open.door_open_success(obs, target) == 0
+  # Success (handle x within 0.08 of target x) overrides to 10.
+  obs = _obs(hand=(0.2, 0.7, 0.5), obj=(float(target[0]) + 0.07, 0.6, 0.15))
+  reward, _ = door_open.door_open_reward(obs, jnp.array([0, 0, 0, -1.0]),
+                                         target, -1.5)
+  assert door_open.door_open_success(obs, target) == 1
+  np.testing.assert_allclose(reward, 10.0)
+  obs = _obs(hand=(0.2, 0.7, 0.5), obj=(float(target[0]) + 0.09, 0.6, 0.15))
+  assert door_open.door_open_success(obs, target) == 0
+
+
+def test_sweep_reward_hand_built():
+  puck = np.array([0.05, 0.65, 0.07])
+  tcp = jnp.asarray(puck)
+  init_tcp = jnp.array([0.0, 0.6, 0.15])
+  # Pads 3 cm either side of the puck, tcp on it: caging 1, gripping
+  # hamacher(g, g) with g = 1 / ((3 * 0.005 / 0.02)^2 + 1).
+  g = 1 / ((3 * 0.005 / 0.02) ** 2 + 1)
+  gripping = g * g / (2 * g - g * g)
+  reward, success, terms = sweep_into.sweep_into_reward(
+      _obs(obj=puck), jnp.zeros(4), tcp, puck[1] + 0.03, puck[1] - 0.03,
+      jnp.asarray(puck), init_tcp)
+  np.testing.assert_allclose(terms["grasp_reward"], (1 + gripping) / 2,
+                             rtol=1e-5)
+  dist = np.linalg.norm(puck[:2] - [0.0, 0.84])
+  in_place = 1 / ((3 * (dist - 0.05) / dist) ** 2 + 1)
+  grasped = (1 + gripping) / 2
+  expected = 2 * grasped + 6 * (grasped * in_place
+                                / (grasped + in_place - grasped * in_place))
+  np.testing.assert_allclose(reward, expected, rtol=1e-5)
+  assert success == 0
+  # Within 5 cm of the hole (xy only; z is ignored): reward 10, success.
+  near = np.array([0.03, 0.81, 0.02])
+  reward, success, _ = sweep_into.sweep_into_reward(
+      _obs(obj=near), jnp.zeros(4), tcp, 0.9, 0.5, jnp.asarray(puck),
+      init_tcp)
+  assert success == 1 and reward == 10.0
+  reward, success, _ = sweep_into.sweep_into_reward(
+      _obs(obj=(0.0, 0.78, 0.07)), jnp.zeros(4), tcp, 0.9, 0.5,
+      jnp.asarray(puck), init_tcp)
+  assert success == 0 and reward < 10.0
+
+
+def test_hammer_reward_hand_built():
+  hammer_pos = np.array([0.08, 0.68, 0.11])  # head (+0.16, +0.06) on target
+  level = (1.0, 0.0, 0.0, 0.0)
+  args = dict(tcp=jnp.asarray(hammer_pos + [-0.04, 0, 0]),
+              left_pad_y=hammer_pos[1] + 0.0175,
+              right_pad_y=hammer_pos[1] - 0.0175,
+              obj_init_pos=jnp.array([0.0, 0.45, 0.0]),
+              init_tcp=jnp.array([0.0, 0.4, 0.15]))
+  obs = _obs(hand=hammer_pos + [-0.04, 0, 0.05], obj=hammer_pos, quat=level)
+  grip = jnp.array([0, 0, 0, 1.0])
+  reward, success, terms = hammer.hammer_reward(obs, grip, nail_qpos=0.05,
+                                                **args)
+  # Caged and closed: grab = 1; head on target: in_place = 1; quat_r = 1.
+  np.testing.assert_allclose(terms["grasp_reward"], 1.0, rtol=1e-5)
+  np.testing.assert_allclose(reward, 8.0, rtol=1e-5)
+  assert success == 0
+  reward, success, _ = hammer.hammer_reward(obs, grip, nail_qpos=0.095, **args)
+  assert success == 1 and reward == 10.0
+  # Nail in but hammer tipped over: success, yet no override (reward <= 5).
+  tipped = (0.9, 0.0, 0.4359, 0.0)
+  obs = _obs(hand=hammer_pos + [-0.04, 0, 0.05], obj=hammer_pos, quat=tipped)
+  reward, success, terms = hammer.hammer_reward(obs, grip, nail_qpos=0.095,
+                                                **args)
+  quat_r = max(1 - np.linalg.norm(np.array(tipped) - level) / 0.4, 0)
+  assert success == 1
+  np.testing.assert_allclose(terms["quat_reward"], quat_r, rtol=1e-4)
+  np.testing.assert_allclose(reward, 8.0 * quat_r, rtol=1e-4)
+  assert reward < 5
+
+
+def test_door_angle_from_quaternion():
+  # The door policy reads the door angle back from the handle quaternion.
+  from mrn_jax.envs.metaworld import base
+  q0 = np.array([0.15117107, 0.6907585, -0.15062095, 0.69087866])  # w,x,y,z
+  w, x, y, z = q0
+  mat0 = np.array([
+      [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+  for theta in (0.0, -0.5, -1.383, -1.6, -1.816, -2.0):
+    rz = np.array([[math.cos(theta), -math.sin(theta), 0],
+                   [math.sin(theta), math.cos(theta), 0], [0, 0, 1]])
+    quat = base.mat_to_quat_xyzw(jnp.asarray(rz @ mat0, jnp.float32))
+    obs = _obs(quat=np.asarray(quat))
+    np.testing.assert_allclose(policies.door_angle_from_obs(obs), theta,
+                               atol=1e-4)
