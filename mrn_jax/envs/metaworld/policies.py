@@ -129,24 +129,37 @@ def sweep_into(obs):
 # hammer origin, so the head's +y face comes down the nail's line (x 0.24,
 # z 0.11) and pushes the nail head along +y.
 _HAMMER_SWING_POINT = (0.05, 0.71, 0.16)
+# Gripper opening obs[3]: 1.0 open, about 0.45 closed on the r = 0.02 handle,
+# 0.3 closed on nothing.
+_HAMMER_HOLDING = (0.35, 0.6)
 
 
 def hammer(obs):
-  """Grasp the handle near its end, lift, line up with the nail, push."""
+  """Grasp the handle near its end, lift, line up with the nail, push.
+
+  Unlike Meta-world's expert (which closes 4 cm above the handle axis and
+  lifts while the fingers still close), the hand goes down until the pads
+  cover the whole handle (the mocap floor, z = 0.05, stops it), closes, and
+  moves only once the gripper opening says it holds the handle; closed on
+  nothing, it opens and tries again.
+  """
   hand = obs[0:3]
-  grip_point = obs[4:7] + jnp.array([-0.04, 0.0, -0.01])
+  hammer_pos = obs[4:7]
+  grip_point = hammer_pos + jnp.array([-0.04, 0.0, 0.0])
   goal = jnp.array(_HAMMER_SWING_POINT)
   far_xy = jnp.linalg.norm(hand[:2] - grip_point[:2]) > 0.04
-  low_hammer = grip_point[2] < 0.03
-  high = (jnp.abs(hand[2] - grip_point[2]) > 0.05) & low_hammer
+  hand_low = hand[2] < grip_point[2] + 0.025
+  holding = (obs[3] > _HAMMER_HOLDING[0]) & (obs[3] < _HAMMER_HOLDING[1])
+  empty = obs[3] <= _HAMMER_HOLDING[0]
   off_plane = jnp.linalg.norm(hand[jnp.array([0, 2])]
                               - goal[jnp.array([0, 2])]) > 0.02
+  swing = jnp.where(off_plane, jnp.array([goal[0], hand[1], goal[2]]), goal)
   target = jnp.where(
       far_xy, grip_point + jnp.array([0.0, 0.0, 0.1]),
-      jnp.where(high, grip_point + jnp.array([0.0, 0.0, 0.03]),
-                jnp.where(off_plane, jnp.array([goal[0], hand[1], goal[2]]),
-                          goal)))
-  grab = jnp.where(far_xy | (jnp.abs(hand[2] - grip_point[2]) > 0.1), 0.0, 0.8)
+      jnp.where(holding, swing,
+                jnp.where(empty, grip_point + jnp.array([0.0, 0.0, 0.1]),
+                          grip_point)))
+  grab = jnp.where(holding | (hand_low & ~far_xy & ~empty), 1.0, 0.0)
   return jnp.concatenate([_move(hand, target, 10.0), grab[None]])
 
 
