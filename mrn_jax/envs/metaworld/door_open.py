@@ -21,6 +21,8 @@ import os
 import xml.etree.ElementTree as ET
 
 import jax.numpy as jnp
+import mujoco
+import numpy as np
 
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
@@ -90,6 +92,24 @@ def worldbody_xml(filename: str) -> str:
                    for child in root.find("worldbody"))
 
 
+def settle_objects_natively(env, n_steps: int) -> np.ndarray:
+  """qpos after ``n_steps`` native MuJoCo steps from qpos0, hand at rest.
+
+  The base precomputes the hand reset natively and places the objects after
+  it, so objects that Meta-world lets settle during ``_reset_hand`` (the
+  sweep-into puck's height, the hammer's orientation) are settled here once,
+  the same way, at construction.
+  """
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(env._initial_hand_qpos())  # pylint: disable=protected-access
+  d.mocap_pos[0] = env.HAND_INIT_POS
+  d.mocap_quat[0] = scene.HAND_QUAT
+  d.ctrl[:] = (-1.0, 1.0)
+  mujoco.mj_step(m, d, nstep=n_steps)
+  return d.qpos.copy()
+
+
 # Contact parameters of each pair: MuJoCo's mix of the two original geoms
 # (condim and friction the larger, solref/solimp the mean). Pads: condim 4,
 # friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01; door colliders
@@ -97,8 +117,9 @@ def worldbody_xml(filename: str) -> str:
 # 0.99 0.99 0.01; gripper base: MuJoCo defaults.
 PAD_OBJECT = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
               'solimp="0.97 0.99 0.01"')
-BASE_OBJECT = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
-               'solref="0.015 1" solimp="0.945 0.97 0.0055"')
+# Gripper base: the base's choice (``scene.BASE_OBJECT_CONTACT``, the object
+# values, since the mixed ones let the box-shaped base slide through handles).
+BASE_OBJECT = 'condim="3" ' + scene.BASE_OBJECT_CONTACT
 _PAIRS = tuple(
     (pad, obj, PAD_OBJECT) for pad in scene.FINGER_GEOMS
     for obj in ("handle_grip", "handle_stem", "door_plate")) + tuple(
@@ -121,14 +142,12 @@ class DoorOpen(base.SawyerEnv):
     return scene.TaskModel(worldbody=worldbody_xml("door_open.xml"),
                            contact_pairs=_PAIRS)
 
-  def _reset_objects(self, model, data, task_vector):
-    """Door at the task vector (``MOVABLE_BODY``), ``doorjoint`` = 0."""
-    adr, vadr = self.qpos_adr("doorjoint"), self.qvel_adr("doorjoint")
-    data = data.replace(qpos=data.qpos.at[adr].set(0.0),
-                        qvel=data.qvel.at[vadr].set(0.0))
-    data = base.mjx.forward(model, data)
-    target = task_vector[:3] + jnp.asarray(TARGET_OFFSET)
-    return data, {"target_pos": target}
+  # _reset_objects: the base's default (doorjoint at qpos0 = 0, at rest); the
+  # door body itself is MOVABLE_BODY, placed at the task vector.
+
+  def _task_info(self, data, task_vector):
+    del data
+    return {"target_pos": task_vector[:3] + jnp.asarray(TARGET_OFFSET)}
 
   def _object_obs(self, data):
     site = self._mj_model.site("handle").id

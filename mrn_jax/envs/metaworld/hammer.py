@@ -152,19 +152,30 @@ class Hammer(base.SawyerEnv):
     return scene.TaskModel(worldbody=worldbody_xml("hammer.xml"),
                            contact_pairs=_PAIRS)
 
-  def _reset_objects(self, model, data, task_vector):
-    """``_set_hammer_xyz(rand_vec)``: position set, orientation kept, at rest.
+  def __init__(self, config, config_overrides=None):
+    super().__init__(config, config_overrides)
+    # Meta-world's _set_hammer_xyz keeps the orientation the hammer settled
+    # to on the table during the hand reset (tipped ~3 degrees onto its head).
+    n_steps = max(int(self._config.hand_reset_iterations) * self.n_substeps, 1)
+    qpos = settle_objects_natively(self, n_steps)
+    adr = self.qpos_adr("hammer_joint")
+    self._hammer_rest_quat = jnp.asarray(qpos[adr + 3:adr + 7], jnp.float32)
 
-    As in the original, the hammer keeps the orientation it settled to during
-    the hand reset and starts at z = 0 (half sunk into the table; the contact
-    lifts it in the first steps).
+  def _reset_objects(self, data, task_vector):
+    """``_set_hammer_xyz(rand_vec)``: at the task vector (z = 0), at rest.
+
+    As in the original the hammer starts half sunk into the table (z = 0);
+    the contact lifts it in the first steps.
     """
-    adr, vadr = self.qpos_adr("hammer_joint"), self.qvel_adr("hammer_joint")
-    data = data.replace(qpos=data.qpos.at[adr:adr + 3].set(task_vector[:3]),
-                        qvel=data.qvel.at[vadr:vadr + 6].set(0.0))
-    data = base.mjx.forward(model, data)
-    return data, {"target_pos": self.site_pos(data, "goal"),
-                  "obj_init_pos": task_vector[:3]}
+    data = super()._reset_objects(data, task_vector)
+    adr = self.qpos_adr("hammer_joint")
+    qpos = data.qpos.at[adr:adr + 3].set(task_vector[:3])
+    qpos = qpos.at[adr + 3:adr + 7].set(self._hammer_rest_quat)
+    return data.replace(qpos=qpos)
+
+  def _task_info(self, data, task_vector):
+    return {"target_pos": self.site_pos(data, "goal"),
+            "obj_init_pos": task_vector[:3]}
 
   def _object_obs(self, data):
     return jnp.concatenate([

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
-from mrn_jax.envs.metaworld.door_open import worldbody_xml
+from mrn_jax.envs.metaworld.door_open import settle_objects_natively, worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.6, 0.2)
 OBJ_LOW = (-0.1, 0.6, 0.02)
@@ -170,16 +170,29 @@ class SweepInto(base.SawyerEnv):
     key, sub = jax.random.split(rng)
     return jax.lax.while_loop(too_close, redraw, (key, draw(sub)))[1]
 
-  def _reset_objects(self, model, data, task_vector):
-    """Puck at (rand_vec xy, its settled height), at rest."""
-    adr, vadr = self.qpos_adr("objjoint"), self.qvel_adr("objjoint")
-    settled_z = self.body_pos(data, "obj")[2]
-    obj_init_pos = jnp.concatenate([task_vector[:2], settled_z[None]])
-    data = data.replace(qpos=data.qpos.at[adr:adr + 3].set(obj_init_pos),
-                        qvel=data.qvel.at[vadr:vadr + 6].set(0.0))
-    data = base.mjx.forward(model, data)
-    return data, {"target_pos": jnp.asarray(TARGET_POS),
-                  "obj_init_pos": obj_init_pos}
+  def __init__(self, config, config_overrides=None):
+    super().__init__(config, config_overrides)
+    # Meta-world reads the puck's height after the hand reset, during which
+    # the puck (placed at the XML's z = 0.02, inside the table top) settles
+    # on the top: z ~ 0.0699. Settled once here the same way.
+    n_steps = max(int(self._config.hand_reset_iterations) * self.n_substeps, 1)
+    qpos = settle_objects_natively(self, n_steps)
+    self._puck_rest_z = float(qpos[self.qpos_adr("objjoint") + 2])
+
+  def _puck_init_pos(self, task_vector):
+    return jnp.concatenate([task_vector[:2], jnp.array([self._puck_rest_z])])
+
+  def _reset_objects(self, data, task_vector):
+    """``_set_obj_xyz``: puck at (rand_vec xy, settled height), at rest."""
+    data = super()._reset_objects(data, task_vector)
+    adr = self.qpos_adr("objjoint")
+    return data.replace(qpos=data.qpos.at[adr:adr + 3].set(
+        self._puck_init_pos(task_vector)))
+
+  def _task_info(self, data, task_vector):
+    del data
+    return {"target_pos": jnp.asarray(TARGET_POS),
+            "obj_init_pos": self._puck_init_pos(task_vector)}
 
   def _object_obs(self, data):
     quat = base.mat_to_quat_xyzw(self.geom_xmat(data, "objGeom"))
