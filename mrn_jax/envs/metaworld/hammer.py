@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
-from mrn_jax.envs.metaworld.door_open import worldbody_xml
+from mrn_jax.envs.metaworld.door_open import settle_objects_natively, worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.4, 0.2)
 OBJ_LOW = (-0.1, 0.4, 0.0)
@@ -133,7 +133,7 @@ _HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
 _PAIRS = (
     tuple(("HammerHandle", pad, _PAD_HAMMER) for pad in scene.FINGER_GEOMS) +
     tuple((part, scene.TABLE_GEOM, _HAMMER_TABLE)
-          for part in ("HammerHandle", "HammerHead", "HammerHeadBack")) +
+          for part in ("HammerHandle", "HammerHeadRound")) +
     (("HammerHead", "nail_head", _HAMMER_NAIL),
      ("HammerHead", "block", _HAMMER_NAIL)))
 

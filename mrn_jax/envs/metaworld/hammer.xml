@@ -1,10 +1,13 @@
 <!-- hammer objects (sawyer_xyz/sawyer_hammer.xml, objects/assets/hammer.xml,
      hammerblock.xml). Cylinders replaced by primitives MJX handles well:
        * handle: the original capsule r 0.02, half 0.14 along x;
-       * head: the two r 0.038 discs along y (half 0.016, at y = +-0.056) ->
-         boxes of half (0.038, 0.016, 0.038), so the hammer rests at the same
-         height and strikes with a flat face; the r 0.026 bar and the r 0.02
-         discs lie inside their silhouette and are drawn only;
+       * head: the two r 0.038 discs along y (half 0.016, at y = +-0.056):
+         against the table, one capsule along y (r 0.038) between the disc
+         centres, round about y like the discs, so the hammer tips onto its
+         handle end as the original does; against the nail and the block, the
+         striking (+y) disc as a box of half (0.038, 0.016, 0.038) with a flat
+         face; the r 0.026 bar and the r 0.02 discs lie inside their
+         silhouette and are drawn only;
        * nail head disc r 0.03 half 0.009 -> box (0.03, 0.009, 0.03);
        * block: one box with the outline of the original four (the nail runs
          in a slot of the original; here the nail is on its slide and only the
@@ -19,6 +22,7 @@
         <geom name="HammerHandle" type="capsule" euler="0 1.5708 0" size="0.02 0.14" rgba="0.65 0 0 1"/>
         <geom name="HammerHead" type="box" pos="0.16 0.056 0" size="0.038 0.016 0.038" rgba="0.65 0.65 0.65 1"/>
         <geom name="HammerHeadBack" type="box" pos="0.16 -0.056 0" size="0.038 0.016 0.038" rgba="0.65 0.65 0.65 1"/>
+        <geom name="HammerHeadRound" type="capsule" pos="0.16 0 0" euler="1.5708 0 0" size="0.038 0.056" rgba="0.65 0.65 0.65 0"/>
         <geom name="HammerHeadBar" type="box" pos="0.16 0 0" size="0.025 0.04 0.026" rgba="0.65 0.65 0.65 1"/>
       </body>
     </body>
