@@ -176,18 +176,31 @@ def test_object_observation_at_reset(rollouts):
     assert (obs0[:, 7] > 0.99).all()
 
 
+def _handle_x_axis(quat):
+  """First column of the rotation matrix of (w, x, y, z) quaternions."""
+  w, x, y, z = np.moveaxis(quat, -1, 0)
+  return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z),
+                   2 * (x * z - w * y)], axis=-1)
+
+
 def test_hammer_grasp_holds_while_lifting():
   rollouts = _shared("hammer")
   obs = rollouts(PROBE)["obs"]
-  hand, head = obs[:, :, 0:3], obs[:, :, 4:7]
+  hand, hammer_pos, quat = obs[..., 0:3], obs[..., 4:7], obs[..., 7:11]
+  # The policy grips the handle 0.04 behind the hammer origin.
+  grip = hammer_pos - 0.04 * _handle_x_axis(quat)
+  offset = hand - grip
   start, end = LIFT_START, NUM_STEPS - 1
-  offset = hand - head
-  # Held: the hand-hammer offset moves by < 1 cm over the whole lift ...
-  drift = np.linalg.norm(offset[start:end] - offset[start], axis=-1).max(0)
-  assert (drift < 0.01).all(), drift
-  # ... while the hammer goes up with the hand.
-  assert (head[end, :, 2] - head[start, :, 2] > 0.3).all()
   assert end - start >= 99
+  # Held: the gripped point of the handle stays within 1 cm of where it
+  # was in the hand for the whole lift ...
+  drift = np.linalg.norm(offset[start:end + 1] - offset[start], axis=-1)
+  assert (drift.max(axis=0) < 0.01).all(), drift.max(axis=0)
+  # ... while the hammer goes up with the hand (0.3 m and more).
+  assert (hammer_pos[end, :, 2] - hammer_pos[start, :, 2] > 0.3).all()
+  # The head may droop a little about the grasp axis (soft torsional
+  # friction), but the hammer stays near level: < 30 degrees.
+  assert (quat[start:end + 1, :, 0] > math.cos(math.radians(15))).all()
 
 
 def test_puck_falls_through_the_hole():

@@ -177,9 +177,9 @@ def sweep_into(obs):
 # hammer origin, so the head's +y face comes down the nail's line (x 0.24,
 # z 0.11) and pushes the nail head along +y.
 _HAMMER_SWING_POINT = (0.05, 0.71, 0.16)
-# Gripper opening obs[3]: 1.0 open, about 0.45 closed on the r = 0.02 handle,
-# 0.3 closed on nothing.
-_HAMMER_HOLDING = (0.35, 0.6)
+# Gripper opening obs[3]: 1.0 open, 0.33-0.45 closed on the r = 0.02 handle
+# (the pads sink in under the squeeze), exactly 0.3 closed on nothing.
+_HAMMER_HOLDING = (0.31, 0.6)
 
 
 def hammer(obs):
