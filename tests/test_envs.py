@@ -34,8 +34,13 @@ def test_task_resets_and_steps_without_nan(name):
   assert obs.shape == (NUM_STEPS, NUM_ENVS, obs_size)
   assert reward.shape == done.shape == (NUM_STEPS, NUM_ENVS)
   assert np.isfinite(obs).all() and np.isfinite(reward).all()
-  assert not np.any(done)  # no episode of these tasks ends within 100 steps
-  assert np.asarray(last.info["steps"]).tolist() == [NUM_STEPS] * NUM_ENVS
+  # No task terminates early under random actions: episodes end exactly at
+  # the time limit (and auto-reset).
+  length = int(envs.task_config(name).episode_length)
+  expected = (np.arange(1, NUM_STEPS + 1) % length == 0)[:, None]
+  np.testing.assert_array_equal(np.asarray(done) > 0,
+                                np.broadcast_to(expected, done.shape))
+  assert np.asarray(last.info["steps"]).tolist() == [NUM_STEPS % length] * NUM_ENVS
   assert float(jnp.abs(obs[-1] - obs[0]).max()) > 0  # the physics moves
 
 

@@ -34,7 +34,8 @@ class PointProbe(mjx_env.MjxEnv):
   def step(self, state, action):
     position = state.data + STEP_SIZE * jnp.clip(action, -1.0, 1.0)
     reward = -jnp.linalg.norm(position)
-    return state.replace(data=position, obs=position, reward=reward)
+    return state.replace(data=position, obs=position, reward=reward,
+                         done=jnp.zeros(()))  # never terminates
 
   @property
   def xml_path(self):
