@@ -174,35 +174,70 @@ def train_configs():
 STORED = 100_000  # transitions in the buffer while timing (relabel cost)
 
 
+def _steady_state(trainer, config):
+  """A train state past the seed/unsup phases and the first feedback, with
+  ``STORED`` transitions counted in the buffer; and the compiled chunk."""
+  ts = trainer.init_state(jax.random.PRNGKey(0))
+  start = time.perf_counter()
+  compiled = trainer.train_chunk.lower(ts).compile()
+  compile_s = time.perf_counter() - start
+  step = 0
+  while step <= config.num_seed_steps + config.unsup.num_unsup_steps:
+    if trainer.pbrl is not None:
+      ts, _ = trainer.pbrl.before_chunk(ts, step)
+    ts, _ = compiled(ts)
+    step += config.log_frequency
+  ts = ts.replace(buffer=ts.buffer.replace(
+      size=jnp.maximum(ts.buffer.size, STORED)))
+  return ts, compiled, compile_s
+
+
 def bench_train(results, quick: bool, repeats: int):
-  """Steady-state steps/s: past the seed/unsup phases and the first feedback
-  session, with ``STORED`` transitions in the buffer, so MRN's chunk holds
-  one bilevel step and one relabel of that many transitions."""
+  """Steady-state steps/s of SAC, PEBBLE and MRN, timed round-robin.
+
+  Each algorithm is past its seed/unsup phases and first feedback, with
+  ``STORED`` transitions in the buffer, so MRN's chunk holds one bilevel step
+  and one relabel of that many transitions. The chunks of the three are timed
+  in turn, ``repeats`` rounds, so a change of machine load hits all three
+  alike; the median per algorithm is reported. A PbRL step also pays its
+  share of the feedback sessions (one per ``num_interact`` steps: query
+  selection, teacher, reward training, relabel), timed the same way and added
+  as ``session time × log_frequency / num_interact``.
+  """
   from mrn_jax import train
+  runs = {}
   for name, config in train_configs():
     trainer = train.Trainer(config)
-    ts = trainer.init_state(jax.random.PRNGKey(0))
-    start = time.perf_counter()
-    compiled = trainer.train_chunk.lower(ts).compile()
-    results[f"compile_s/{name}"] = time.perf_counter() - start
-    step = 0
-    while step <= config.num_seed_steps + config.unsup.num_unsup_steps:
-      if trainer.pbrl is not None:
-        ts, _ = trainer.pbrl.before_chunk(ts, step)
-      ts, _ = compiled(ts)
-      step += config.log_frequency
-    ts = ts.replace(buffer=ts.buffer.replace(
-        size=jnp.maximum(ts.buffer.size, STORED)))
-    times = []
-    for _ in range(repeats if not quick else 2):
+    ts, compiled, compile_s = _steady_state(trainer, config)
+    results[f"compile_s/{name}"] = compile_s
+    runs[name] = [trainer, config, ts, compiled, [], []]
+    print(f"  train {name:28s}: compiled in {compile_s:.1f} s", flush=True)
+  rounds = 2 if quick else repeats
+  for r in range(rounds):
+    for name, run in runs.items():
+      trainer, config, ts, compiled, times, sessions = run
       start = time.perf_counter()
       ts, metrics = compiled(ts)
       jax.block_until_ready(metrics)
       times.append(time.perf_counter() - start)
-    sps = config.log_frequency / statistics.median(times)
+      if trainer.pbrl is not None:
+        key = jax.random.PRNGKey(r)
+        start = time.perf_counter()
+        ts, metrics = trainer.pbrl.feedback(ts, key, jnp.asarray(False))
+        jax.block_until_ready(metrics)
+        sessions.append(time.perf_counter() - start)
+      run[2] = ts
+  for name, (trainer, config, _, _, times, sessions) in runs.items():
+    seconds = statistics.median(times)
+    if sessions:
+      # The first timed session includes its compile: drop it when possible.
+      session_s = statistics.median(sessions[1:] or sessions)
+      results[f"feedback_session_s/{name}"] = session_s
+      seconds += session_s * config.log_frequency / config.reward.num_interact
+    sps = config.log_frequency / seconds
     results[f"train_steps_per_s/{name}"] = sps
-    print(f"  train {name:28s}: {sps:8.1f} steps/s, compile "
-          f"{results[f'compile_s/{name}']:.1f} s", flush=True)
+    print(f"  train {name:28s}: {sps:8.1f} steps/s "
+          f"(median of {len(times)} chunks)", flush=True)
   base = results.get("train_steps_per_s/sac/walker_walk_256x2")
   for algo in ("pebble", "mrn"):
     key = f"train_steps_per_s/{algo}/walker_walk_256x2"

@@ -7,8 +7,8 @@ Public API::
 """
 
 from mrn_jax import envs
-from mrn_jax.meta import (MetaBatch, PreferenceBatch, meta_loss, meta_update,
-                          pseudo_critic_params)
+from mrn_jax.meta import (MetaBatch, PreferenceBatch, check_labels, meta_loss,
+                          meta_update, pseudo_critic_params)
 
-__all__ = ["envs", "MetaBatch", "PreferenceBatch", "meta_loss", "meta_update",
-           "pseudo_critic_params"]
+__all__ = ["envs", "MetaBatch", "PreferenceBatch", "check_labels", "meta_loss",
+           "meta_update", "pseudo_critic_params"]

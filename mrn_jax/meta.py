@@ -48,6 +48,7 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 
@@ -80,6 +81,25 @@ class PreferenceBatch(NamedTuple):
   obs1: jax.Array
   action1: jax.Array
   label: jax.Array
+
+
+def check_labels(label) -> None:
+  """Raises ``ValueError`` unless every preference label lies in [0, 1].
+
+  :func:`meta_update` runs under ``jit`` and cannot raise on values, so
+  callers check host-side labels with this first (the trainer does after
+  every feedback session).
+
+  Args:
+    label: array-like of labels, the probability that segment 1 is preferred.
+  """
+  label = np.asarray(label, dtype=np.float64)
+  bad = ~((label >= 0.0) & (label <= 1.0))  # also catches NaN
+  if bad.any():
+    index = np.flatnonzero(bad)
+    raise ValueError(
+        f"PreferenceBatch.label must lie in [0, 1]; {index.size} of "
+        f"{label.size} do not, e.g. label[{index[0]}] = {label[index[0]]}")
 
 
 def td_loss(critic_params, reward_params, batch: MetaBatch, *,

@@ -153,10 +153,10 @@ class PbRLPhases:
         reward_apply=reward.mean_reward, critic_apply=sac.critic_apply,
         reward_optimizer=self.optimizer, inner_lr=cfg.sac.critic_lr,
         outer_weight=cfg.meta.outer_weight)
-    # The real update with the new reward (no gradient into ψ), same batch.
-    new_reward = jax.lax.stop_gradient(
-        reward.mean_reward(params, batch.obs, batch.action))
-    real = batch._replace(reward=new_reward)
+    # The real update with the new reward, same batch (ψ is not a variable of
+    # the critic/actor losses, so no gradient reaches it).
+    real = batch._replace(
+        reward=reward.mean_reward(params, batch.obs, batch.action))
     critic_key, actor_key = jax.random.split(actor_key)
     sac_state, sac_metrics = sac.critic_step(ts.sac, real, critic_key)
     sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
@@ -218,5 +218,8 @@ class PbRLPhases:
       return ts, {}
     key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), step)
     ts, metrics = self.feedback(ts, key, jnp.asarray(first))
+    if cfg.algo == "mrn":  # meta_update trusts its labels; check them here
+      count = int(ts.pbrl.prefs.count)
+      meta.check_labels(jax.device_get(ts.pbrl.prefs.label[:count]))
     return ts, {k: float(v) for k, v in jax.device_get(metrics).items()}
 

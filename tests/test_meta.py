@@ -139,3 +139,11 @@ def test_docstring_example_runs():
   namespace = {}
   exec(code, namespace)  # pylint: disable=exec-used
   assert np.isfinite(float(namespace["metrics"]["meta/outer_loss"]))
+
+
+def test_check_labels_rejects_labels_outside_unit_interval():
+  meta.check_labels(jnp.array([0.0, 0.5, 1.0]))
+  with pytest.raises(ValueError, match=r"label\[1\] = 1.5"):
+    meta.check_labels([0.0, 1.5, 1.0])
+  with pytest.raises(ValueError, match="1 of 2"):
+    meta.check_labels([float("nan"), 0.0])

@@ -52,6 +52,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from ml_collections import config_dict
 from mujoco import mjx
 from mujoco_playground._src import mjx_env
@@ -388,3 +389,21 @@ class SawyerEnv(mjx_env.MjxEnv):
   @property
   def mjx_model(self) -> mjx.Model:
     return self._mjx_model
+
+
+def settle_objects_natively(env, n_steps: int) -> np.ndarray:
+  """qpos after ``n_steps`` native MuJoCo steps from qpos0, hand at rest.
+
+  The base precomputes the hand reset natively and places the objects after
+  it, so objects that Meta-world lets settle during ``_reset_hand`` (the
+  sweep-into puck's height, the hammer's orientation) are settled here once,
+  the same way, at construction.
+  """
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(env._initial_hand_qpos())  # pylint: disable=protected-access
+  d.mocap_pos[0] = env.HAND_INIT_POS
+  d.mocap_quat[0] = scene.HAND_QUAT
+  d.ctrl[:] = (-1.0, 1.0)
+  mujoco.mj_step(m, d, nstep=n_steps)
+  return d.qpos.copy()

@@ -17,14 +17,9 @@ Facts from METAWORLD.md (door-open-v3) and the original
 
 from __future__ import annotations
 
-import os
-import xml.etree.ElementTree as ET
 
 import jax.numpy as jnp
-import mujoco
-import numpy as np
 
-from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
 
 HAND_INIT_POS = (0.0, 0.6, 0.2)
@@ -85,31 +80,6 @@ def door_open_reward(obs: jnp.ndarray, action: jnp.ndarray,
                   "in_place_reward": opened}
 
 
-def worldbody_xml(filename: str) -> str:
-  """The children of ``<worldbody>`` in one of this folder's object files."""
-  root = ET.parse(os.path.join(os.path.dirname(__file__), filename)).getroot()
-  return "\n".join(ET.tostring(child, encoding="unicode")
-                   for child in root.find("worldbody"))
-
-
-def settle_objects_natively(env, n_steps: int) -> np.ndarray:
-  """qpos after ``n_steps`` native MuJoCo steps from qpos0, hand at rest.
-
-  The base precomputes the hand reset natively and places the objects after
-  it, so objects that Meta-world lets settle during ``_reset_hand`` (the
-  sweep-into puck's height, the hammer's orientation) are settled here once,
-  the same way, at construction.
-  """
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  d.qpos[:] = np.asarray(env._initial_hand_qpos())  # pylint: disable=protected-access
-  d.mocap_pos[0] = env.HAND_INIT_POS
-  d.mocap_quat[0] = scene.HAND_QUAT
-  d.ctrl[:] = (-1.0, 1.0)
-  mujoco.mj_step(m, d, nstep=n_steps)
-  return d.qpos.copy()
-
-
 # Contact parameters of each pair: MuJoCo's mix of the two original geoms
 # (condim and friction the larger, solref/solimp the mean). Pads: condim 4,
 # friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01; door colliders
@@ -139,7 +109,7 @@ class DoorOpen(base.SawyerEnv):
 
   @classmethod
   def task_model(cls):
-    return scene.TaskModel(worldbody=worldbody_xml("door_open.xml"),
+    return scene.TaskModel(worldbody=scene.worldbody_xml("door_open.xml"),
                            contact_pairs=_PAIRS)
 
   # _reset_objects: the base's default (doorjoint at qpos0 = 0, at rest); the
@@ -158,7 +128,3 @@ class DoorOpen(base.SawyerEnv):
     theta = data.qpos[self.qpos_adr("doorjoint")]
     reward, terms = door_open_reward(obs, action, info["target_pos"], theta)
     return reward, door_open_success(obs, info["target_pos"]), terms
-
-
-registry.register("door-open", DoorOpen, base.default_config,
-                  family="metaworld", aliases=("door-open-v2", "door-open-v3"))

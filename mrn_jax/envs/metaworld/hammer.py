@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
-from mrn_jax.envs.metaworld.door_open import settle_objects_natively, worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.4, 0.2)
 OBJ_LOW = (-0.1, 0.4, 0.0)
@@ -149,7 +147,7 @@ class Hammer(base.SawyerEnv):
 
   @classmethod
   def task_model(cls):
-    return scene.TaskModel(worldbody=worldbody_xml("hammer.xml"),
+    return scene.TaskModel(worldbody=scene.worldbody_xml("hammer.xml"),
                            contact_pairs=_PAIRS)
 
   def __init__(self, config, config_overrides=None):
@@ -157,7 +155,7 @@ class Hammer(base.SawyerEnv):
     # Meta-world's _set_hammer_xyz keeps the orientation the hammer settled
     # to on the table during the hand reset (tipped ~3 degrees onto its head).
     n_steps = max(int(self._config.hand_reset_iterations) * self.n_substeps, 1)
-    qpos = settle_objects_natively(self, n_steps)
+    qpos = base.settle_objects_natively(self, n_steps)
     adr = self.qpos_adr("hammer_joint")
     self._hammer_rest_quat = jnp.asarray(qpos[adr + 3:adr + 7], jnp.float32)
 
@@ -188,7 +186,3 @@ class Hammer(base.SawyerEnv):
         self.body_pos(data, "rightpad")[1], info["obj_init_pos"],
         info["init_tcp"], data.qpos[self.qpos_adr("NailSlideJoint")],
         info["target_pos"])
-
-
-registry.register("hammer", Hammer, base.default_config, family="metaworld",
-                  aliases=("hammer-v2", "hammer-v3"))

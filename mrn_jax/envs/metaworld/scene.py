@@ -35,6 +35,8 @@ A task adds bodies to ``<worldbody>`` and names the geom pairs that may touch.
 from __future__ import annotations
 
 import dataclasses
+import os
+import xml.etree.ElementTree as ET
 
 # Where the hand body and the mocap body sit when the hand slides are at 0.
 HAND_ORIGIN = (0.0, 0.6, 0.2)
@@ -204,3 +206,10 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
   </actuator>
 </mujoco>
 """
+
+
+def worldbody_xml(filename: str) -> str:
+  """The children of ``<worldbody>`` in one of this folder's object files."""
+  root = ET.parse(os.path.join(os.path.dirname(__file__), filename)).getroot()
+  return "\n".join(ET.tostring(child, encoding="unicode")
+                   for child in root.find("worldbody"))

@@ -20,9 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import base, rewards, scene
-from mrn_jax.envs.metaworld.door_open import settle_objects_natively, worldbody_xml
 
 HAND_INIT_POS = (0.0, 0.6, 0.2)
 OBJ_LOW = (-0.1, 0.6, 0.02)
@@ -148,7 +146,7 @@ class SweepInto(base.SawyerEnv):
 
   @classmethod
   def task_model(cls):
-    return scene.TaskModel(worldbody=worldbody_xml("sweep_into.xml"),
+    return scene.TaskModel(worldbody=scene.worldbody_xml("sweep_into.xml"),
                            contact_pairs=_PAIRS)
 
   def sample_task_vector(self, rng):
@@ -176,7 +174,7 @@ class SweepInto(base.SawyerEnv):
     # the puck (placed at the XML's z = 0.02, inside the table top) settles
     # on the top: z ~ 0.0699. Settled once here the same way.
     n_steps = max(int(self._config.hand_reset_iterations) * self.n_substeps, 1)
-    qpos = settle_objects_natively(self, n_steps)
+    qpos = base.settle_objects_natively(self, n_steps)
     self._puck_rest_z = float(qpos[self.qpos_adr("objjoint") + 2])
 
   def _puck_init_pos(self, task_vector):
@@ -203,7 +201,3 @@ class SweepInto(base.SawyerEnv):
         obs, action, self.tcp_center(data), self.body_pos(data, "leftpad")[1],
         self.body_pos(data, "rightpad")[1], info["obj_init_pos"],
         info["init_tcp"], info["target_pos"])
-
-
-registry.register("sweep-into", SweepInto, base.default_config,
-                  family="metaworld", aliases=("sweep-into-v2", "sweep-into-v3"))
