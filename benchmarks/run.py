@@ -77,10 +77,12 @@ def bench_envs(results, tasks, num_envs_list, steps, repeats):
       compile_s = time.perf_counter() - start
       t = median_time(lambda: jax.block_until_ready(
           run(state, jax.random.PRNGKey(2))), repeats)
+      # The first call is compile + one run: report the compile alone.
+      compile_s -= t
       results[f"env_steps_per_s/{task}/{n}"] = n * steps / t
       results[f"env_compile_s/{task}/{n}"] = compile_s
       print(f"  env {task:16s} num_envs={n:3d}: {n * steps / t:9.0f} steps/s "
-            f"(first call {compile_s:.1f} s)", flush=True)
+            f"(compile {compile_s:.1f} s)", flush=True)
 
 
 # -- updates -----------------------------------------------------------------
@@ -262,6 +264,8 @@ def main(argv=None):
                       help="comma-separated subset of envs,updates,reward,"
                       "train")
   parser.add_argument("--tasks", default="", help="comma-separated env tasks")
+  parser.add_argument("--num_envs", default="",
+                      help="comma-separated env batch sizes (default 1,16,64)")
   args = parser.parse_args(argv)
   from mrn_jax import envs
   parts = set(args.only.split(","))
@@ -271,7 +275,8 @@ def main(argv=None):
   if "envs" in parts:
     tasks = args.tasks.split(",") if args.tasks else (
         ["cheetah_run"] if args.quick else envs.list_tasks())
-    num_envs = [16] if args.quick else [1, 16, 64]
+    num_envs = ([int(n) for n in args.num_envs.split(",")] if args.num_envs
+                else [16] if args.quick else [1, 16, 64])
     bench_envs(results, tasks, num_envs, 50 if args.quick else 100, repeats)
   if "updates" in parts:
     bench_updates(results, repeats)
