@@ -1,4 +1,10 @@
-"""Every registered task: jit reset/step, shapes, no NaN over 100 steps."""
+"""Every registered task: jit reset/step, shapes, no NaN over 100 steps.
+
+Tasks whose family module has its own batched reset/step/no-NaN test are
+not compiled again here (the suite's time is nearly all MJX compiles):
+``FAMILY_TESTED`` maps each to that test, and a test below checks that every
+registered task is covered by one or the other.
+"""
 
 import jax
 import jax.numpy as jnp
@@ -10,8 +16,24 @@ from mrn_jax import envs
 NUM_ENVS = 2
 NUM_STEPS = 100
 
+_METAWORLD_1 = "test_metaworld_part1.py::test_scripted_policy_solves_task"
+_METAWORLD_2 = "test_metaworld_part2.py::test_reset_and_steps_are_finite"
+FAMILY_TESTED = {
+    "button-press": _METAWORLD_1, "drawer-open": _METAWORLD_1,
+    "window-open": _METAWORLD_1, "door-open": _METAWORLD_2,
+    "sweep-into": _METAWORLD_2, "hammer": _METAWORLD_2,
+    "quadruped_walk": "test_quadruped.py::test_reset_and_step_shapes_finite",
+}
+GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED]
 
-@pytest.mark.parametrize("name", envs.list_tasks())
+
+def test_every_task_is_covered_by_a_reset_step_test():
+  assert set(GENERIC) | set(FAMILY_TESTED) == set(envs.list_tasks())
+  assert not set(FAMILY_TESTED) - set(envs.list_tasks())
+  assert {"cheetah_run", "walker_walk", "point_probe"} <= set(GENERIC)
+
+
+@pytest.mark.parametrize("name", GENERIC)
 def test_task_resets_and_steps_without_nan(name):
   env = envs.make(name, num_envs=NUM_ENVS)
 
@@ -52,10 +74,12 @@ def test_unknown_task_and_override_fail_with_valid_names():
 
 
 def test_truncation_and_auto_reset():
-  env = envs.make("cheetah_run", num_envs=2, episode_length=3)
+  # The wrappers are the same for every task; the pure-JAX probe compiles in
+  # seconds (the generic test above checks the time limit on the MJX tasks).
+  env = envs.make("point_probe", num_envs=2, episode_length=3)
   step = jax.jit(env.step)
   state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-  action = jnp.zeros((2, env.action_size))
+  action = jnp.full((2, env.action_size), 0.5)  # the point moves
   for _ in range(2):
     state = step(state, action)
     assert not np.any(state.done)

@@ -14,6 +14,9 @@ from scipy.spatial.transform import Rotation
 from mrn_jax.envs.metaworld import base, policies, rewards
 from mrn_jax.envs.metaworld.button_press import ButtonPress
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("metaworld_base")
+
 NUM_ENVS, NUM_STEPS = 20, 150
 
 

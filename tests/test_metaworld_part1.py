@@ -15,6 +15,9 @@ import mrn_jax.envs as envs
 from mrn_jax.envs import metaworld
 from mrn_jax.envs.metaworld import policies, scene
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("metaworld_part1")
+
 NUM_ENVS, NUM_STEPS = 20, 150
 TASKS = ("button-press", "drawer-open", "window-open")
 

@@ -17,6 +17,9 @@ import mrn_jax.envs as envs
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import door_open, hammer, policies, sweep_into
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("metaworld_part2")
+
 NUM_ENVS = 20
 NUM_STEPS = 160
 SCRIPTED, RANDOM, PROBE = 0, 1, 2

@@ -15,6 +15,9 @@ import pytest
 import mrn_jax.envs as envs
 from mrn_jax.envs import quadruped
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("quadruped")
+
 NUM_ENVS = 2
 STEPS = 100
 

@@ -7,6 +7,9 @@ import pytest
 
 from mrn_jax import reward
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("reward_episodes")
+
 ENVS, LENGTH, KEEP = 3, 8, 4
 
 

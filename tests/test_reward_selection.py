@@ -8,6 +8,9 @@ import pytest
 from mrn_jax import reward
 from mrn_jax.reward import selection
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("reward_selection")
+
 SCALES = np.array([0.5, 1.0, 2.0], np.float32)  # member m: r = tanh(c_m · obs)
 
 

@@ -10,6 +10,9 @@ import pytest
 from mrn_jax import reward
 from mrn_jax.reward import preferences, rune, surf
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("reward_surf")
+
 OBS, ACT, H, WINDOW, CROP = 3, 1, 10, 2, 2
 STORED = H + 2 * WINDOW
 WEIGHTS = np.array([1.0, -0.7, 0.5, 0.8], np.float32)

@@ -10,6 +10,9 @@ import pytest
 from mrn_jax import reward
 from mrn_jax.reward import preferences
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("reward_training")
+
 OBS, ACT, H = 4, 2, 5
 WEIGHTS = np.array([1.0, -0.5, 0.8, 0.0, 0.6, -1.0], np.float32)
 

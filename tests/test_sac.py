@@ -9,6 +9,9 @@ import pytest
 
 from mrn_jax.rl import networks, sac as sac_lib
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("sac")
+
 
 def _np_mlp(params, x):
   """Reference ReLU MLP in numpy from a flax param dict (Dense_0, Dense_1...)."""
