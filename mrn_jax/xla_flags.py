@@ -1,13 +1,18 @@
 """An XLA CPU setting that the entry points apply before JAX runs anything.
 
-XLA's CPU runtime can deadlock when a batched LAPACK call (MJX's Newton
-solver on CPU) runs inside its multi-threaded Eigen pool: every thread waits
-on work queued behind itself, and the process sleeps forever at 0% CPU. This
-was seen here in ``benchmarks/run.py`` on the 2-core machine, and the same
-wedge is reported for other vmapped CPU graphs; ``--xla_cpu_multi_thread_eigen
-=false`` removes it. Training runs single-threaded ops fastest on small CPUs
-anyway, so ``mrn-train``, ``benchmarks/run.py`` and the tests set it unless
-``XLA_FLAGS`` already chooses the option. Library imports never touch it.
+On the 2-core machine, ``benchmarks/run.py``'s train part twice hung forever
+at 0% CPU: every XLA thread idle, the main thread waiting on a result. The
+first time, two Eigen-pool workers sat inside ``jax::ParallelBatchMap``
+(batched LAPACK, i.e. MJX's Newton solve); the second time, with this flag
+set, inside PEBBLE's first feedback session. A similar Eigen-pool wedge is
+reported for other vmapped CPU graphs and cured by
+``--xla_cpu_multi_thread_eigen=false``. Here the flag alone did not prevent
+the second hang. No hang was seen in any run with
+``XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"``:
+ten training runs of 100k steps and that benchmark.
+``mrn-train``, ``benchmarks/run.py`` and the tests add the flag unless
+``XLA_FLAGS`` already chooses the option; single-threaded ops are also the
+fastest on small CPUs. Library imports never touch it.
 """
 
 from __future__ import annotations
