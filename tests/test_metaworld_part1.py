@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import mujoco
 from mujoco import mjx
 
 import mrn_jax.envs as envs
@@ -73,6 +74,34 @@ def test_reward_at_hand_built_states(task):
   assert float(rewards[0]) == pytest.approx(10.0, abs=1e-3)  # the maximum
   assert float(successes[1]) == 0.0  # the reset state: untouched
   assert float(rewards[1]) < 2.0
+
+
+# (task, task vector, hand start, world y of the face the hand must stop at):
+# the fixed and the sliding window pane, and the button box's front wall
+# beside the button, all met through the hand's leading-face probes.
+_WALLS = (
+    ("window-open", (0.0, 0.8, 0.16), (0.1, 0.6, 0.16), 0.8 + 0.013 - 0.012),
+    ("window-open", (0.0, 0.8, 0.16), (-0.1, 0.6, 0.16), 0.8 - 0.013 - 0.012),
+    ("button-press", (0.0, 0.9, 0.115), (0.08, 0.6, 0.115), 0.9 + 0.012 - 0.102),
+)
+
+
+@pytest.mark.parametrize("task,task_vector,start,face_y", _WALLS)
+def test_hand_stops_at_flat_objects(task, task_vector, start, face_y):
+  """The mocap runs 20+ cm past the face; the hand's front (y + 0.053) stops
+  at it, within the soft contact's few millimetres (native MuJoCo)."""
+  env = metaworld.TASKS[task](metaworld.base.default_config())
+  model = env.mj_model
+  body = model.body(env.MOVABLE_BODY).id
+  model.body_pos[body] = task_vector
+  data = mujoco.MjData(model)
+  data.qpos[:3] = np.asarray(start) - np.asarray(scene.HAND_ORIGIN)
+  data.mocap_quat[0] = scene.HAND_QUAT
+  for i in range(300):
+    data.mocap_pos[0] = (start[0], min(start[1] + 0.01 * i, 1.0), start[2])
+    mujoco.mj_step(model, data, nstep=5)
+  front = data.xpos[model.body("hand").id][1] + 0.053
+  assert face_y - 0.01 < front < face_y + 0.006, (task, front, face_y)
 
 
 @pytest.fixture(scope="module", params=TASKS)

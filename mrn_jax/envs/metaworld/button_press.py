@@ -12,7 +12,10 @@ stiffness 0.5 towards springref 0.5, damping 1, armature 0.001, mass 0.01 at
   travel, past the soft joint limit; both contacts are kept.
 * ``btnbox_col``: one box over the envelope of the four buttonbox boxes
   (x +-0.12, y -0.09..0.114, z +-0.12); the hole they leave for the rod is not
-  needed because only the disc and the hand are paired with it.
+  needed because only the disc and the hand are paired with it. The hand
+  meets it through its leading-face probes (``scene.LEADING_FACE_PROBES``),
+  one contact each instead of a four-contact box-box manifold; the disc,
+  smaller than the hand's face, keeps the box-box pairs.
 """
 
 import jax.numpy as jnp
@@ -48,7 +51,7 @@ _WORLDBODY = """
 # behind the left one along the push direction).
 _PAIRS = (scene.hand_pairs("btnGeom", scene.LEADING_HAND_GEOMS) +
           (("btnGeom", "btnbox_col", scene.OBJECT_CONTACT),) +
-          scene.hand_pairs("btnbox_col", scene.LEADING_HAND_GEOMS))
+          scene.hand_pairs("btnbox_col", scene.LEADING_FACE_PROBES))
 
 
 class ButtonPress(base.SawyerEnv):

@@ -20,6 +20,14 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   the window handle) is replaced by one box ``hand_base_col`` that bounds the
   mesh's vertices measured in the original scene: world offset from the hand
   (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
+* Probes: massless spheres that stand in for a hand collider's face where
+  it meets a large flat object (a window pane, a table top). The hand cannot
+  rotate (three slides), so a face touching a parallel face is stopped by one
+  point as well as by a box-box manifold; one sphere-box contact costs MJX a
+  quarter of a box-box pair's four contacts, and contacts are what the step
+  spends its time on. ``hand_base_probe`` and ``leftpad_probe`` sit inside
+  the +y faces (radius 0.01, front at the face). Grasps and pushes of small
+  objects keep box colliders.
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
   the task's explicit ``<pair>`` elements. The hand is not paired with the
@@ -51,6 +59,9 @@ HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
 # The colliders that lead when the hand moves along +y (towards the objects):
 # the left finger (+y side) and the base. The right finger trails by 0.1 m.
 LEADING_HAND_GEOMS = (HAND_BASE_GEOM, LEFT_PAD_GEOM)
+# Sphere probes of the leading +y faces (base, left pad), in that order (see
+# the module docstring).
+LEADING_FACE_PROBES = ("hand_base_probe", "leftpad_probe")
 TABLE_GEOM = "table_top"
 
 # Contact parameters of explicit pairs, from the original's geom classes and
@@ -64,13 +75,29 @@ TABLE_GEOM = "table_top"
 OBJECT_CONTACT = 'solref="0.01 1" solimp="0.99 0.99 0.01"'
 PAD_OBJECT_CONTACT = 'solref="0.01 1" solimp="0.97 0.99 0.01"'
 BASE_OBJECT_CONTACT = OBJECT_CONTACT
+# A probe's one contact replaces a face's four-point manifold, so its contact
+# is four times as stiff: half the time constant (stiffness ~ 1/timeconst^2;
+# 0.005 is MuJoCo's floor, twice the timestep). Pushed by the mocap 24 cm
+# ahead, the hand then stops at the same depth in a window pane as with the
+# box-box pairs (checked natively: the same hand position to 1e-8 m).
+PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.99 0.99 0.01"'
+PAD_PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.97 0.99 0.01"'
 
 
 def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
-  """Pairs of an object geom (``*_col`` class) with the hand's colliders."""
-  return tuple(
-      (geom, g, BASE_OBJECT_CONTACT if g == HAND_BASE_GEOM
-       else PAD_OBJECT_CONTACT) for g in hand_geoms)
+  """Pairs of an object geom (``*_col`` class) with the hand's colliders.
+
+  ``hand_geoms`` may name probes; the base's probe takes the base's contact
+  parameters and the pads' probes the pads', each with the probe's stiffer
+  time constant.
+  """
+  def contact(g):
+    probe = g.endswith("_probe")
+    if g in (HAND_BASE_GEOM, "hand_base_probe"):
+      return PROBE_OBJECT_CONTACT if probe else BASE_OBJECT_CONTACT
+    return PAD_PROBE_OBJECT_CONTACT if probe else PAD_OBJECT_CONTACT
+
+  return tuple((geom, g, contact(g)) for g in hand_geoms)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,6 +190,8 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
+      <geom name="hand_base_probe" type="sphere" pos="-0.066 0.043 -0.007"
+            size="0.01" mass="0" rgba="1 0 0 0"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
       <body name="rightclaw" pos="0 -0.05 0">
         <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
@@ -189,6 +218,8 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}"
                 friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
                 solref="0.01 1" rgba="0 1 1 0.3"/>
+          <geom name="leftpad_probe" type="sphere" pos="0 -0.004 0" size="0.01"
+                mass="0" rgba="1 0 0 0"/>
         </body>
       </body>
     </body>

@@ -11,10 +11,13 @@ primitives, the original's sizes):
 * ``window_sash_stile``: the sash's right stile box (-0.014, -0.013, 0),
   half (0.014, 0.012, 0.15), and ``window_post_r``: the frame's right post
   (0.216, 0, 0), half (0.015, 0.03, 0.181). In the original these two touch at
-  full opening (q = 0.2), so the pair is kept as the mechanical stop;
+  q = 0.201, 1 mm past the slide's limit (0.2), so the limit is the stop and
+  the pair is not modelled (the stile is drawn, it does not collide);
 * ``window_sash_panel`` and ``window_fixed_panel``: one box per pane
   (envelopes of the original's stiles, rails and glass) so the hand cannot
-  pass through the window.
+  pass through the window. They meet the hand through its leading-face
+  probes (``scene.LEADING_FACE_PROBES``): one contact per probe and pane
+  instead of a four-contact box-box manifold, which doubles the step's speed.
 
 Quirk not reproduced: the original reads ``window_handle_pos_init`` from the
 site before ``mj_forward``, i.e. from the previous placement; with a frozen
@@ -75,9 +78,8 @@ _PAIRS = (
     scene.hand_pairs("window_handle", _LEAD) +
     scene.hand_pairs("window_handle_bottom", _LEAD) +
     scene.hand_pairs("window_handle_top", (scene.HAND_BASE_GEOM,)) +
-    (("window_sash_stile", "window_post_r", scene.OBJECT_CONTACT),) +
-    scene.hand_pairs("window_sash_panel", _LEAD) +
-    scene.hand_pairs("window_fixed_panel", _LEAD))
+    scene.hand_pairs("window_sash_panel", scene.LEADING_FACE_PROBES) +
+    scene.hand_pairs("window_fixed_panel", scene.LEADING_FACE_PROBES))
 
 
 class WindowOpen(base.SawyerEnv):
