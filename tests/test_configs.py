@@ -18,7 +18,8 @@ def _load(variant, arg):
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("arg", ["tiny", "demo", "walker_walk_cpu", *tasks.TASKS])
+@pytest.mark.parametrize("arg", ["tiny", "demo", "walker_walk_cpu",
+                                 "quadruped_walk_cpu", *tasks.TASKS])
 def test_config_loads_and_validates(variant, arg):
   config = _load(variant, arg)
   assert config.algo == variant
@@ -86,3 +87,15 @@ def test_single_threaded_eigen_flag_respects_the_users_choice(monkeypatch):
   assert xla_flags.use_single_threaded_eigen()
   import os
   assert os.environ["XLA_FLAGS"] == "--foo=1 " + xla_flags.FLAG
+
+
+def test_cpu_size_and_its_per_task_overrides():
+  walker = _load("sac", "walker_walk_cpu")
+  assert (walker.sac.hidden_dim, walker.batch_size, walker.num_envs) == (
+      256, 256, 4)
+  assert walker.updates_per_step == 1 and walker.num_train_steps == 100_000
+  quadruped = _load("mrn", "quadruped_walk_cpu")
+  assert quadruped.updates_per_step == 4  # one update per env step
+  assert quadruped.num_eval_episodes == 20
+  assert quadruped.num_train_steps == quadruped.replay_capacity == 300_000
+  assert quadruped.sac.actor_lr == 1e-4 and quadruped.meta.num_meta_steps == 3000

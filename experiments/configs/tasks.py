@@ -69,10 +69,20 @@ def tiny(config):
   return config
 
 
+# Per-task changes to the CPU size. quadruped_walk: one update per env step
+# (the paper's ratio; one per 4 env steps did not learn in 60k steps), 300k
+# steps, and 20 evaluation episodes, since the random initial orientation
+# spreads single returns over 0-500 even for a fixed policy.
+CPU_OVERRIDES = {
+    "quadruped_walk": dict(updates_per_step=4, num_train_steps=300_000,
+                           replay_capacity=300_000, num_eval_episodes=20),
+}
+
+
 def cpu(config, task: str):
   """The paper's task settings at a CPU size: 256×2 networks, batch 256,
   4 envs (one update per 4 env steps), 100k steps, 100 labels spent by 55k
-  steps (a session every 5000 steps)."""
+  steps (a session every 5000 steps); then ``CPU_OVERRIDES[task]``."""
   apply(config, task)
   config.sac.hidden_dim, config.sac.hidden_depth, config.batch_size = 256, 2, 256
   config.num_envs = 4
@@ -82,6 +92,8 @@ def cpu(config, task: str):
   config.reward.max_feedback = 100
   config.reward.reward_batch = 10
   config.reward.num_interact = 5000
+  for field, value in CPU_OVERRIDES.get(task, {}).items():
+    setattr(config, field, value)
   return config
 
 

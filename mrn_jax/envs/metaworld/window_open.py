@@ -17,7 +17,8 @@ primitives, the original's sizes):
   (envelopes of the original's stiles, rails and glass) so the hand cannot
   pass through the window. They meet the hand through its leading-face
   probes (``scene.LEADING_FACE_PROBES``): one contact per probe and pane
-  instead of a four-contact box-box manifold, which doubles the step's speed.
+  instead of a four-contact box-box manifold (1.6x the env steps/s at 64
+  envs).
 
 Quirk not reproduced: the original reads ``window_handle_pos_init`` from the
 site before ``mj_forward``, i.e. from the previous placement; with a frozen
