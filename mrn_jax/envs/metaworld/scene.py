@@ -21,11 +21,11 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   mesh's vertices measured in the original scene: world offset from the hand
   (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
 * Probes: massless spheres that stand in for a hand collider's face where
-  it meets a large flat object (a window pane, a table top). The hand cannot
-  rotate (three slides), so a face touching a parallel face is stopped by one
-  point as well as by a box-box manifold; one sphere-box contact costs MJX a
-  quarter of a box-box pair's four contacts, and contacts are what the step
-  spends its time on. ``hand_base_probe`` and ``leftpad_probe`` sit inside
+  it meets a large flat object (a window pane, the button box wall). The
+  hand cannot rotate (three slides), so a face touching a parallel face is
+  stopped by one point as well as by a box-box manifold; one sphere-box
+  contact costs MJX a quarter of a box-box pair's four contacts, and
+  contacts are what the step spends its time on. ``hand_base_probe`` and ``leftpad_probe`` sit inside
   the +y faces (radius 0.01, front at the face). Grasps and pushes of small
   objects keep box colliders.
 * The table top is a plane at z = 0 (the original's collision box top).
