@@ -25,9 +25,9 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   hand cannot rotate (three slides), so a face touching a parallel face is
   stopped by one point as well as by a box-box manifold; one sphere-box
   contact costs MJX a quarter of a box-box pair's four contacts, and
-  contacts are what the step spends its time on. ``hand_base_probe`` and ``leftpad_probe`` sit inside
-  the +y faces (radius 0.01, front at the face). Grasps and pushes of small
-  objects keep box colliders.
+  contacts are what the step spends its time on. ``hand_base_probe`` and
+  ``leftpad_probe`` sit inside the +y faces (radius 0.01, front at the
+  face). Grasps and pushes of small objects keep box colliders.
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
   the task's explicit ``<pair>`` elements. The hand is not paired with the
