@@ -82,6 +82,10 @@ BASE_OBJECT_CONTACT = OBJECT_CONTACT
 # box-box pairs (checked natively: the same hand position to 1e-8 m).
 PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.99 0.99 0.01"'
 PAD_PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.97 0.99 0.01"'
+# Contact of each hand collider with an object; the pads' is the default.
+_HAND_CONTACT = {HAND_BASE_GEOM: BASE_OBJECT_CONTACT,
+                 LEADING_FACE_PROBES[0]: PROBE_OBJECT_CONTACT,
+                 LEADING_FACE_PROBES[1]: PAD_PROBE_OBJECT_CONTACT}
 
 
 def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
@@ -91,13 +95,8 @@ def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
   parameters and the pads' probes the pads', each with the probe's stiffer
   time constant.
   """
-  def contact(g):
-    probe = g.endswith("_probe")
-    if g in (HAND_BASE_GEOM, "hand_base_probe"):
-      return PROBE_OBJECT_CONTACT if probe else BASE_OBJECT_CONTACT
-    return PAD_PROBE_OBJECT_CONTACT if probe else PAD_OBJECT_CONTACT
-
-  return tuple((geom, g, contact(g)) for g in hand_geoms)
+  return tuple((geom, g, _HAND_CONTACT.get(g, PAD_OBJECT_CONTACT))
+               for g in hand_geoms)
 
 
 @dataclasses.dataclass(frozen=True)
