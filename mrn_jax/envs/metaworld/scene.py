@@ -61,7 +61,9 @@ HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
 LEADING_HAND_GEOMS = (HAND_BASE_GEOM, LEFT_PAD_GEOM)
 # Sphere probes of the leading +y faces (base, left pad), in that order (see
 # the module docstring).
-LEADING_FACE_PROBES = ("hand_base_probe", "leftpad_probe")
+HAND_BASE_PROBE = "hand_base_probe"
+LEFT_PAD_PROBE = "leftpad_probe"
+LEADING_FACE_PROBES = (HAND_BASE_PROBE, LEFT_PAD_PROBE)
 TABLE_GEOM = "table_top"
 
 # Contact parameters of explicit pairs, from the original's geom classes and
@@ -84,8 +86,8 @@ PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.99 0.99 0.01"'
 PAD_PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.97 0.99 0.01"'
 # Contact of each hand collider with an object; the pads' is the default.
 _HAND_CONTACT = {HAND_BASE_GEOM: BASE_OBJECT_CONTACT,
-                 LEADING_FACE_PROBES[0]: PROBE_OBJECT_CONTACT,
-                 LEADING_FACE_PROBES[1]: PAD_PROBE_OBJECT_CONTACT}
+                 HAND_BASE_PROBE: PROBE_OBJECT_CONTACT,
+                 LEFT_PAD_PROBE: PAD_PROBE_OBJECT_CONTACT}
 
 
 def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
@@ -189,7 +191,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
-      <geom name="hand_base_probe" type="sphere" pos="-0.066 0.043 -0.007"
+      <geom name="{HAND_BASE_PROBE}" type="sphere" pos="-0.066 0.043 -0.007"
             size="0.01" mass="0" rgba="1 0 0 0"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
       <body name="rightclaw" pos="0 -0.05 0">
@@ -217,7 +219,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}"
                 friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
                 solref="0.01 1" rgba="0 1 1 0.3"/>
-          <geom name="leftpad_probe" type="sphere" pos="0 -0.004 0" size="0.01"
+          <geom name="{LEFT_PAD_PROBE}" type="sphere" pos="0 -0.004 0" size="0.01"
                 mass="0" rgba="1 0 0 0"/>
         </body>
       </body>
