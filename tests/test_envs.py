@@ -1,4 +1,4 @@
-"""Every registered task: jit reset/step, shapes, no NaN over 100 steps.
+"""Every registered task: jit reset/step, shapes, no NaN, episode boundaries.
 
 Tasks whose family module has its own batched reset/step/no-NaN test are
 not compiled again here (the suite's time is nearly all MJX compiles):
@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from mrn_jax import envs
+
+import episode_checks
 
 NUM_ENVS = 2
 NUM_STEPS = 100
@@ -28,6 +30,8 @@ GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED]
 
 
 def test_every_task_is_covered_by_a_reset_step_test():
+  # ... and every task crosses episode boundaries in one of the two tests
+  # below (GENERIC in the first, FAMILY_TESTED in the second).
   assert set(GENERIC) | set(FAMILY_TESTED) == set(envs.list_tasks())
   assert not set(FAMILY_TESTED) - set(envs.list_tasks())
   assert {"cheetah_run", "walker_walk", "point_probe"} <= set(GENERIC)
@@ -35,35 +39,32 @@ def test_every_task_is_covered_by_a_reset_step_test():
 
 @pytest.mark.parametrize("name", GENERIC)
 def test_task_resets_and_steps_without_nan(name):
-  env = envs.make(name, num_envs=NUM_ENVS)
-
-  @jax.jit
-  def rollout(key):
-    state = env.reset(key)
-
-    def step(state, k):
-      action = jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1,
-                                  maxval=1)
-      state = env.step(state, action)
-      return state, (state.obs, state.reward, state.done)
-
-    keys = jax.random.split(jax.random.PRNGKey(1), NUM_STEPS)
-    return state, jax.lax.scan(step, state, keys)
-
-  first, (last, (obs, reward, done)) = rollout(jax.random.PRNGKey(0))
+  # 100 random steps in 30-step episodes: three boundaries, each checked.
+  length = 30
+  env = envs.make(name, num_envs=NUM_ENVS, episode_length=length)
+  first, record = episode_checks.make_boundary_rollout(
+      env, NUM_ENVS, NUM_STEPS)(jax.random.PRNGKey(0))
+  obs = record["obs"]
   obs_size = env.observation_size
-  assert first.obs.shape == (NUM_ENVS, obs_size)
+  assert first.shape == (NUM_ENVS, obs_size)
   assert obs.shape == (NUM_STEPS, NUM_ENVS, obs_size)
-  assert reward.shape == done.shape == (NUM_STEPS, NUM_ENVS)
-  assert np.isfinite(obs).all() and np.isfinite(reward).all()
-  # No task terminates early under random actions: episodes end exactly at
-  # the time limit (and auto-reset).
-  length = int(envs.task_config(name).episode_length)
-  expected = (np.arange(1, NUM_STEPS + 1) % length == 0)[:, None]
-  np.testing.assert_array_equal(np.asarray(done) > 0,
-                                np.broadcast_to(expected, done.shape))
-  assert np.asarray(last.info["steps"]).tolist() == [NUM_STEPS % length] * NUM_ENVS
-  assert float(jnp.abs(obs[-1] - obs[0]).max()) > 0  # the physics moves
+  assert record["reward"].shape == record["done"].shape == (NUM_STEPS,
+                                                            NUM_ENVS)
+  episode_checks.assert_episode_boundaries(record, length)
+  assert float(np.abs(obs[length - 2] - first).max()) > 0  # the physics moves
+
+
+# The family-tested tasks' own rollouts start from a reset and stay inside one
+# episode; here each crosses three boundaries in 4-step episodes (one compile).
+BOUNDARY_LENGTH, BOUNDARY_STEPS = 4, 13
+
+
+@pytest.mark.parametrize("name", sorted(FAMILY_TESTED))
+def test_family_task_crosses_episode_boundaries(name):
+  env = envs.make(name, num_envs=NUM_ENVS, episode_length=BOUNDARY_LENGTH)
+  _, record = episode_checks.make_boundary_rollout(
+      env, NUM_ENVS, BOUNDARY_STEPS)(jax.random.PRNGKey(0))
+  episode_checks.assert_episode_boundaries(record, BOUNDARY_LENGTH)
 
 
 def test_unknown_task_and_override_fail_with_valid_names():

@@ -73,9 +73,12 @@ def tiny(config):
 # (the paper's ratio; one per 4 env steps did not learn in 60k steps), 300k
 # steps, and 20 evaluation episodes, since the random initial orientation
 # spreads single returns over 0-500 even for a fixed policy.
+# Meta-world: one update per env step too (the paper's ratio).
 CPU_OVERRIDES = {
     "quadruped_walk": dict(updates_per_step=4, num_train_steps=300_000,
                            replay_capacity=300_000, num_eval_episodes=20),
+    **{task: dict(updates_per_step=4) for task, row in TASKS.items()
+       if row[0] == "metaworld"},
 }
 
 

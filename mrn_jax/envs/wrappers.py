@@ -33,6 +33,11 @@ class EpisodeWrapper(playground_wrapper.Wrapper):
     return state.replace(info=info, done=jnp.zeros(()))
 
   def step(self, state, action):
+    # The episode being stepped is live: the inner env's ``done`` must mean
+    # "terminated in this step", never an earlier step's end (after an
+    # auto-reset the incoming state still carries the last episode's done).
+    state = state.replace(done=jnp.zeros_like(state.done))
+
     def repeat(carry, _):
       s, total = carry
       s = self.env.step(s, action)

@@ -341,7 +341,10 @@ class SawyerEnv(mjx_env.MjxEnv):
     obs, reward, success, terms = self.evaluate(data, state.info,
                                                 state.obs[:18], action)
     metrics = dict(terms, success=success)
-    return state.replace(data=data, obs=obs, reward=reward, metrics=metrics)
+    # Meta-world never terminates: episodes end only at the time limit, which
+    # the EpisodeWrapper applies (as truncation).
+    return state.replace(data=data, obs=obs, reward=reward, metrics=metrics,
+                         done=jnp.zeros_like(state.done))
 
   def evaluate(self, data: mjx.Data, info: dict, prev_frame: jax.Array,
                action: jax.Array):
