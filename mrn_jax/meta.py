@@ -74,6 +74,8 @@ class PreferenceBatch(NamedTuple):
     obs0, action0: (P, ·) first state-action of segment 0.
     obs1, action1: (P, ·) first state-action of segment 1.
     label: (P,) probability that segment 1 is preferred (0, 1 or 0.5).
+    weight: optional (P,) weight of each pair (e.g. 0 for padding when
+      fewer than P pairs exist); the mean over P becomes Σ w·CE / Σ w.
   """
 
   obs0: jax.Array
@@ -81,6 +83,7 @@ class PreferenceBatch(NamedTuple):
   obs1: jax.Array
   action1: jax.Array
   label: jax.Array
+  weight: Any = None
 
 
 def check_labels(label) -> None:
@@ -131,7 +134,11 @@ def preference_loss(critic_params, prefs: PreferenceBatch, *,
   log_p = jax.nn.log_softmax(jnp.stack([q0, q1], axis=-1), axis=-1)
   label = prefs.label
   cross_entropy = -((1.0 - label) * log_p[..., 0] + label * log_p[..., 1])
-  return cross_entropy.mean(axis=-1).sum()
+  if prefs.weight is None:
+    return cross_entropy.mean(axis=-1).sum()
+  weight = prefs.weight.astype(cross_entropy.dtype)
+  per_head = (cross_entropy * weight).sum(-1) / jnp.maximum(weight.sum(), 1e-8)
+  return per_head.sum()
 
 
 def meta_loss(reward_params, critic_params, batch: MetaBatch,

@@ -121,22 +121,44 @@ class PbRLPhases:
     return branches, index
 
   def _unsup_update(self, ts, key):
-    """SAC on PEBBLE's normalised k-NN state-entropy reward."""
+    """``updates_per_step`` SAC updates on PEBBLE's normalised k-NN
+    state-entropy reward."""
     cfg = self.config
-    sample_key, update_key = jax.random.split(key)
-    batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
-                          cfg.sac.discount)
-    intrinsic, stats = pebble.state_entropy_reward(
-        batch.obs, ts.buffer.obs, ts.buffer.size, ts.pbrl.entropy_stats,
-        k=cfg.unsup.knn_k)
-    sac_state, metrics = self.trainer.sac.update(
-        ts.sac, batch._replace(reward=intrinsic), update_key)
+
+    def one(carry, k):
+      sac_state, stats = carry
+      sample_key, update_key = jax.random.split(k)
+      batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
+                            cfg.sac.discount)
+      intrinsic, stats = pebble.state_entropy_reward(
+          batch.obs, ts.buffer.obs, ts.buffer.size, stats, k=cfg.unsup.knn_k)
+      sac_state, metrics = self.trainer.sac.update(
+          sac_state, batch._replace(reward=intrinsic), update_key)
+      return (sac_state, stats), {**metrics,
+                                  "training/intrinsic_reward": intrinsic.mean()}
+
+    keys = jax.random.split(key, cfg.updates_per_step)
+    (sac_state, stats), metrics = jax.lax.scan(
+        one, (ts.sac, ts.pbrl.entropy_stats), keys)
     ts = ts.replace(sac=sac_state,
                     pbrl=ts.pbrl.replace(entropy_stats=stats))
-    return ts, {**metrics, "training/intrinsic_reward": intrinsic.mean()}
+    return ts, jax.tree.map(jnp.mean, metrics)
 
   def _meta_update(self, ts, key):
-    """MRN's bilevel step in place of this step's ordinary update."""
+    """MRN's bilevel step in place of the first of this iteration's
+    ``updates_per_step`` updates; the others are ordinary SAC updates on the
+    new (relabelled) reward."""
+    bilevel_key, rest_key = jax.random.split(key)
+    ts, metrics = self._bilevel_step(ts, bilevel_key)
+    n = self.config.updates_per_step
+    if n == 1:
+      return ts, metrics
+    ts, rest = self.trainer.sac_updates(ts, rest_key, False, num_updates=n - 1)
+    mean = {k: (metrics[k] + (n - 1) * v) / n for k, v in rest.items()}
+    return ts, {**metrics, **mean}
+
+  def _bilevel_step(self, ts, key):
+    """MRN's bilevel step: meta-update ψ, then one real SAC update."""
     cfg, sac = self.config, self.trainer.sac
     sample_key, boot_key, shuffle_key, actor_key = jax.random.split(key, 4)
     batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
@@ -145,7 +167,7 @@ class PbRLPhases:
     recent = reward.recent_first_steps(ts.pbrl.prefs, cfg.reward.reward_batch,
                                        shuffle_key)
     prefs = meta.PreferenceBatch(recent.obs0, recent.action0, recent.obs1,
-                                 recent.action1, recent.label)
+                                 recent.action1, recent.label, recent.weight)
     learner = ts.pbrl.reward
     params, opt_state, metrics = meta.meta_update(
         learner.params, learner.opt_state, ts.sac.critic_params,

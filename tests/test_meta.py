@@ -147,3 +147,27 @@ def test_check_labels_rejects_labels_outside_unit_interval():
     meta.check_labels([0.0, 1.5, 1.0])
   with pytest.raises(ValueError, match="1 of 2"):
     meta.check_labels([float("nan"), 0.0])
+
+
+def test_pair_weights_drop_padding_from_the_outer_loss():
+  reward_params, critic_params, batch, prefs = _problem()
+  kw = dict(KW, inner_lr=0.05)
+  # Padding: the last two pairs repeat the first (as an under-filled recent
+  # batch would); weight 0 must give exactly the loss of the first four.
+  padded = meta.PreferenceBatch(
+      *[jnp.concatenate([x[:4], x[:2]]) for x in prefs[:5]],
+      jnp.array([1, 1, 1, 1, 0, 0], jnp.float32))
+  first_four = meta.PreferenceBatch(*[x[:4] for x in prefs[:5]])
+  loss = meta.meta_loss(reward_params, critic_params, batch, padded, **kw)
+  expected = meta.meta_loss(reward_params, critic_params, batch, first_four,
+                            **kw)
+  np.testing.assert_allclose(loss, expected, rtol=1e-6)
+  unweighted = meta.meta_loss(reward_params, critic_params, batch,
+                              padded._replace(weight=None), **kw)
+  assert abs(float(unweighted) - float(expected)) > 1e-4
+  # All-ones weights are the plain mean.
+  ones = prefs._replace(weight=jnp.ones(6))
+  np.testing.assert_allclose(
+      meta.meta_loss(reward_params, critic_params, batch, ones, **kw),
+      meta.meta_loss(reward_params, critic_params, batch, prefs, **kw),
+      rtol=1e-6)

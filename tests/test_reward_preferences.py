@@ -42,3 +42,16 @@ def test_append_recent_and_first_steps():
   np.testing.assert_array_equal(np.sort(shuffled.obs0[:, 0]), [5, 6, 7])
   # labels stay with their pairs under the shuffle
   np.testing.assert_allclose(shuffled.label, shuffled.obs0[:, 0] / 100.0)
+
+
+def test_recent_first_steps_weights_padding_zero():
+  data = reward.init_preferences(8, 2, obs_size=2, action_size=1)
+  obs = jnp.arange(2.0).reshape(2, 1, 1) * jnp.ones((2, 2, 2))
+  act = jnp.zeros((2, 2, 1))
+  data = reward.append_preferences(data, obs, act, obs + 0.5, act,
+                                   jnp.array([0.0, 1.0]), jnp.ones(2, bool))
+  recent = reward.recent_first_steps(data, 5, jax.random.PRNGKey(0))
+  assert recent.weight.shape == (5,)
+  assert float(recent.weight.sum()) == 2.0  # two stored pairs, three pads
+  np.testing.assert_array_equal(np.sort(recent.obs0[recent.weight > 0, 0]),
+                                [0.0, 1.0])

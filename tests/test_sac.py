@@ -97,6 +97,16 @@ def test_bootstrap_and_alpha_loss(tiny):
                              expected, rtol=1e-5)
 
 
+def test_bootstrap_is_zero_not_nan_at_a_nonfinite_terminal_state(tiny):
+  agent, state = tiny
+  next_obs = jnp.array([[jnp.nan, 0.0], [1.0, 1.0], [jnp.inf, 2.0]])
+  discount = jnp.array([0.0, 0.99, 0.0])  # the bad states are terminal
+  value = agent.bootstrap(state, next_obs, discount, jax.random.PRNGKey(0))
+  assert np.isfinite(value).all()
+  np.testing.assert_array_equal(value[jnp.array([0, 2])], 0.0)
+  assert float(value[1]) != 0.0
+
+
 def _probe_batch(key, n=256):
   """One-step probe: reward −(a − 0.5)², every transition terminal."""
   obs = jnp.ones((n, 2))

@@ -42,7 +42,8 @@ class FirstStepPreferences:
   """The first state-action of each segment of P pairs (MRN's outer loss).
 
   Same fields, in the same order, as ``mrn_jax.meta.PreferenceBatch``:
-  obs0 (P, d), action0 (P, a), obs1 (P, d), action1 (P, a), label (P,).
+  obs0 (P, d), action0 (P, a), obs1 (P, d), action1 (P, a), label (P,),
+  weight (P,) (1 for a stored pair, 0 for padding when fewer exist).
   """
 
   obs0: jax.Array
@@ -50,6 +51,7 @@ class FirstStepPreferences:
   obs1: jax.Array
   action1: jax.Array
   label: jax.Array
+  weight: jax.Array
 
 
 def init_preferences(capacity: int, segment_length: int, obs_size: int,
@@ -116,18 +118,22 @@ def recent_indices(dataset: PreferenceDataset, n: int,
   return (dataset.total - 1 - age) % dataset.capacity, valid
 
 
-def first_steps(dataset: PreferenceDataset,
-                index: jax.Array) -> FirstStepPreferences:
-  """First state-action of both segments of the pairs at ``index``."""
+def first_steps(dataset: PreferenceDataset, index: jax.Array,
+                valid: jax.Array | None = None) -> FirstStepPreferences:
+  """First state-action of both segments of the pairs at ``index``;
+  ``valid`` (default all) becomes the pairs' weight."""
+  weight = (jnp.ones(index.shape) if valid is None
+            else valid.astype(jnp.float32))
   return FirstStepPreferences(
       obs0=dataset.obs0[index, 0], action0=dataset.action0[index, 0],
       obs1=dataset.obs1[index, 0], action1=dataset.action1[index, 0],
-      label=dataset.label[index])
+      label=dataset.label[index], weight=weight)
 
 
 def recent_first_steps(dataset: PreferenceDataset, n: int,
                        key: jax.Array | None = None) -> FirstStepPreferences:
   """MRN's outer-loss preferences: the most recent ``n`` pairs, shuffled if a
-  key is given (REFERENCE §1, bilevel step 5). Requires count ≥ 1."""
-  index, _ = recent_indices(dataset, n, key)
-  return first_steps(dataset, index)
+  key is given (REFERENCE §1, bilevel step 5). With fewer than ``n`` stored
+  pairs the missing ones have weight 0. Requires count ≥ 1."""
+  index, valid = recent_indices(dataset, n, key)
+  return first_steps(dataset, index, valid)

@@ -143,7 +143,11 @@ class SAC:
     target_q = self.critic_apply(state.target_critic_params, next_obs,
                                  next_action).min(axis=0)
     alpha = jnp.exp(state.log_alpha)
-    return jax.lax.stop_gradient(discount * (target_q - alpha * next_log_prob))
+    # ``where``, not a product: a non-finite next state at a termination
+    # (discount 0) must give 0, not NaN × 0.
+    value = jnp.where(discount > 0, discount * (target_q - alpha * next_log_prob),
+                      0.0)
+    return jax.lax.stop_gradient(value)
 
   def critic_loss(self, critic_params, obs, action, reward, bootstrap):
     """Σ_heads mean_B (Q_head(s,a) − reward − bootstrap)² (B-Pref's loss)."""
