@@ -256,8 +256,6 @@ def bench_reward_parts(results, quick: bool):
 
 
 def main(argv=None):
-  from mrn_jax import xla_flags
-  xla_flags.use_single_threaded_eigen()  # before JAX runs anything
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--quick", action="store_true",
                       help="fewer tasks, envs and repeats")

@@ -51,8 +51,6 @@ def _run(argv):
 
 
 def main():
-  from mrn_jax import xla_flags
-  xla_flags.use_single_threaded_eigen()  # before JAX runs anything
   app.run(_run)
 
 

@@ -1,18 +1,25 @@
-"""An XLA CPU setting that the entry points apply before JAX runs anything.
+"""No longer used: the project leaves XLA's CPU flags at their defaults.
 
-On the 2-core machine, ``benchmarks/run.py``'s train part twice hung forever
-at 0% CPU: every XLA thread idle, the main thread waiting on a result. The
-first time, two Eigen-pool workers sat inside ``jax::ParallelBatchMap``
-(batched LAPACK, i.e. MJX's Newton solve); the second time, with this flag
-set, inside PEBBLE's first feedback session. A similar Eigen-pool wedge is
-reported for other vmapped CPU graphs and cured by
-``--xla_cpu_multi_thread_eigen=false``. Here the flag alone did not prevent
-the second hang. No hang was seen in any run with
-``XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"``:
-ten training runs of 100k steps and that benchmark.
-``mrn-train``, ``benchmarks/run.py`` and the tests add the flag unless
-``XLA_FLAGS`` already chooses the option; single-threaded ops are also the
-fastest on small CPUs. Library imports never touch it.
+The hang this once worked around (0% CPU, two XLA pool threads waiting in
+``jax::ParallelBatchMap``) is jaxlib 0.10.2's batched LAPACK kernels fanning
+their batch out into the XLA intra-op pool they run on and blocking until it
+finishes: with as many such calls in flight as the pool has threads, nothing
+runs the chunks. Upstream disabled that fan-out after 0.10.2 (jax commit
+859992407d, issue #36927). The project's fix is to keep batched LAPACK out of
+its programs (:mod:`mrn_jax.rl.orthogonal`, checked by
+:mod:`mrn_jax.lapack_check` and ``tests/test_lapack.py``;
+``benchmarks/lapack_deadlock.py`` reproduces the hang).
+
+``--xla_cpu_multi_thread_eigen=false`` does not prevent it (the pool keeps its
+size), and on the 2-core machine it changed neither a 1024² f32 matmul (8.0 vs
+7.7 ms, CPU/wall 1.96 vs 1.95 with idle cores) nor a SAC update at 256×2,
+batch 256 (4.7-8.0 ms either way, spread set by other jobs on the cores).
+``intra_op_parallelism_threads=1``, which an earlier version recommended, is
+not an XLA flag: after a ``--`` flag XLA ignores the word; alone in
+``XLA_FLAGS`` it aborts the process (XLA takes it for a flag-file name).
+
+:func:`use_single_threaded_eigen` remains only for ``tests/test_configs.py``;
+nothing calls it.
 """
 
 from __future__ import annotations
@@ -24,9 +31,6 @@ FLAG = "--xla_cpu_multi_thread_eigen=false"
 
 def use_single_threaded_eigen() -> bool:
   """Adds :data:`FLAG` to ``XLA_FLAGS`` unless the option is already set.
-
-  Call before the first JAX computation (XLA reads the variable when it
-  creates the CPU backend). The option only affects the CPU backend.
 
   Returns:
     Whether the flag was added.

@@ -1,7 +1,10 @@
 """SAC networks: a tanh-squashed Gaussian actor and a stack of Q heads.
 
 As in B-Pref's SAC: ReLU MLPs with orthogonal weights and zero biases, the
-actor's log-std squashed into ``[log_std_min, log_std_max]`` by a tanh.
+actor's log-std squashed into ``[log_std_min, log_std_max]`` by a tanh. The
+orthogonal init is :func:`mrn_jax.rl.orthogonal.orthogonal` (same values as
+flax's, no LAPACK: the critic's init is batched over heads, and batched LAPACK
+can deadlock jaxlib 0.10.2's CPU thread pool).
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-_ORTHOGONAL = nn.initializers.orthogonal()
+from mrn_jax.rl import orthogonal
+
+_ORTHOGONAL = orthogonal.orthogonal()
 
 
 class MLP(nn.Module):
