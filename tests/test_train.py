@@ -3,11 +3,14 @@
 import csv
 import os
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from experiments.configs import mrn, pebble, sac
-from mrn_jax import train
+from mrn_jax import checkpoint, reward, train
+from mrn_jax.envs import probe
 
 
 def _probe(module, **changes):
@@ -50,30 +53,70 @@ def test_sac_learns_the_probe(tmp_path):
   assert final["eval/episode_return"] > -15
 
 
+def _final_state(config, workdir):
+  """The run's last checkpoint, restored into a fresh state's structure."""
+  trainer = train.Trainer(config)
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
+  return ckpt.restore_latest(trainer.init_state(jax.random.PRNGKey(0)))
+
+
+def _held_out_ranking_accuracy(reward_params, num_pairs=500, length=10):
+  """How often the learned reward orders random probe segment pairs like the
+  true reward (segments rolled out in numpy, never seen in training)."""
+  rng = np.random.default_rng(0)
+  start = rng.uniform(-1, 1, (2, num_pairs, 2))
+  actions = rng.uniform(-1, 1, (2, num_pairs, length, 2))
+  steps = probe.STEP_SIZE * actions
+  positions = start[:, :, None] + np.cumsum(steps, axis=2)  # after each step
+  obs = np.concatenate([start[:, :, None], positions[:, :, :-1]], axis=2)
+  true_return = -np.linalg.norm(positions, axis=-1).sum(-1)
+  learned = np.asarray(reward.mean_reward(
+      reward_params, jnp.asarray(obs, jnp.float32),
+      jnp.asarray(actions, jnp.float32))).sum(-1)
+  return np.mean((true_return[1] > true_return[0]) ==
+                 (learned[1] > learned[0]))
+
+
+def _value(row, key):
+  """A metrics.csv cell as a float, None where the chunk did not produce it."""
+  cell = row.get(key, "")
+  return None if cell in ("", None) else float(cell)
+
+
 @pytest.mark.parametrize("module", [pebble, mrn], ids=["pebble", "mrn"])
-def test_pbrl_run_spends_exactly_its_label_budget(tmp_path, module):
-  config = _probe(module)
+def test_pbrl_run_learns_and_spends_exactly_its_label_budget(tmp_path, module):
+  # 3000 steps, 40 labels in 8 sessions of 5 (at 200, 300, ..., 900), reward
+  # training long enough to fit them.
+  config = _probe(module, num_train_steps=3000, eval_frequency=1000,
+                  **{"reward.max_feedback": 40, "reward.reward_update": 100})
   final = train.train(config, str(tmp_path))
-  assert final["pbrl/total_feedback"] == 20
-  assert final["pbrl/labelled_pairs"] == 20
-  assert final["pbrl/num_sessions"] == 4
+  state = _final_state(config, str(tmp_path))
   rows = _rows(str(tmp_path))
-  spent = [float(r["pbrl/total_feedback"]) for r in rows[1:]]
-  # Sessions before the chunks starting at 200..500, logged at 300..600.
-  assert spent == [0, 0, 5, 10, 15, 20, 20, 20, 20, 20]
-  assert all(r["pbrl/accuracy"] != "" for r in rows[3:7])
-  assert rows[7]["pbrl/accuracy"] == ""  # no session once the budget is spent
-  assert np.isfinite(final["eval/episode_return"])
-  intrinsic = [float(r["training/intrinsic_reward"]) for r in rows[1:3]]
-  assert intrinsic[0] == 0 and intrinsic[1] > 0  # seed, then the unsup phase
+  # The learned reward ranks unseen segments like the true one (chance 0.5;
+  # its std over 500 pairs is 0.022), and the policy trained on it improves
+  # on the initial one (random policy ≈ -55 over the 50 steps).
+  accuracy = _held_out_ranking_accuracy(state.pbrl.reward.params)
+  assert accuracy > 0.65, accuracy
+  first_return = float(rows[0]["eval/episode_return"])
+  assert final["eval/episode_return"] > first_return + 15, (first_return, final)
+  assert final["pbrl/total_feedback"] == 40
+  assert final["pbrl/labelled_pairs"] == 40
+  assert final["pbrl/num_sessions"] == 8
+  spent = [_value(r, "pbrl/total_feedback") for r in rows[1:]]
+  # Sessions before the chunks starting at 200..900, logged at 300..1000.
+  assert spent == [0, 0] + [5.0 * i for i in range(1, 9)] + [40] * 20
+  assert all(_value(r, "pbrl/accuracy") is not None for r in rows[3:11])
+  assert _value(rows[11], "pbrl/accuracy") is None  # budget spent: no session
+  intrinsic = [_value(r, "training/intrinsic_reward") for r in rows[1:3]]
+  assert not intrinsic[0] and intrinsic[1] > 0  # seed, then the unsup phase
   if module is mrn:
-    meta_steps = [float(r["meta/steps"]) for r in rows[1:]]
-    # N = 50: two bilevel steps per 100-step chunk while labels remain
-    # (after the first session at 200), none once the budget is spent.
-    assert meta_steps[2:5] == [2, 2, 2] and meta_steps[5:] == [0] * 5
-    assert float(rows[3]["meta/outer_loss"]) > 0
+    meta_steps = [_value(r, "meta/steps") or 0 for r in rows[1:]]
+    # N = 50: two bilevel steps per 100-step chunk while labels remain (the
+    # chunks from 200 to 800), none once the session at 900 spent the budget.
+    assert meta_steps[2:9] == [2] * 7 and meta_steps[9:] == [0] * 21
+    assert _value(rows[3], "meta/outer_loss") > 0
   else:
-    assert "meta/steps" not in rows[-1]
+    assert _value(rows[-1], "meta/steps") is None
 
 
 def test_skip_teacher_never_exceeds_the_budget(tmp_path):

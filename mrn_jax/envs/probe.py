@@ -5,7 +5,8 @@ and is rewarded ``−‖x − goal‖`` with the goal fixed at the origin; it st
 uniformly in [−1, 1]². The optimal policy heads straight to the goal and
 stays there (return → 0 after the first steps), a random policy drifts and
 loses ≈ 0.8 per step; the task compiles in seconds, so the trainer's
-end-to-end tests use it. Observation: (x, y).
+end-to-end tests use it. Observation: (x, y). ``metrics["success"]`` is 1
+while the point is within ``SUCCESS_RADIUS`` of the goal (evaluation tests).
 """
 
 import jax
@@ -16,6 +17,7 @@ from mujoco_playground._src import mjx_env
 from mrn_jax.envs import registry
 
 STEP_SIZE = 0.1
+SUCCESS_RADIUS = 0.05
 
 
 def default_config() -> config_dict.ConfigDict:
@@ -29,12 +31,14 @@ class PointProbe(mjx_env.MjxEnv):
   def reset(self, rng):
     position = jax.random.uniform(rng, (2,), minval=-1.0, maxval=1.0)
     return mjx_env.State(position, position, jnp.zeros(()), jnp.zeros(()),
-                         {}, {})
+                         {"success": jnp.zeros(())}, {})
 
   def step(self, state, action):
     position = state.data + STEP_SIZE * jnp.clip(action, -1.0, 1.0)
-    reward = -jnp.linalg.norm(position)
-    return state.replace(data=position, obs=position, reward=reward,
+    distance = jnp.linalg.norm(position)
+    success = (distance < SUCCESS_RADIUS).astype(jnp.float32)
+    return state.replace(data=position, obs=position, reward=-distance,
+                         metrics={"success": success},
                          done=jnp.zeros(()))  # never terminates
 
   @property

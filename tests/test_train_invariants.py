@@ -1,0 +1,219 @@
+"""Trainer invariants on the probe task, where every quantity is known.
+
+One MRN run (module-scoped, one compile) is driven chunk by chunk the way
+``train.train`` drives it, and recorded: 2 envs, 5-step episodes, 3 updates
+per env step, a 12-label budget asked 5 at a time (so the last session would
+overshoot), and a bilevel step every 50 steps.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments.configs import mrn
+from mrn_jax import envs, evaluation, reward, train
+from mrn_jax.reward import episodes as episode_store
+from mrn_jax.envs import probe
+
+pytestmark = pytest.mark.xdist_group("train_invariants")
+
+NUM_ENVS, LENGTH, UPDATES, RESET_UPDATES = 2, 5, 3, 7
+CHUNK = 100  # env steps per chunk: 50 iterations
+ITERATIONS = CHUNK // NUM_ENVS
+
+
+def _config():
+  c = mrn.get_config("tiny")
+  c.task = "point_probe"
+  c.env_overrides.episode_length = LENGTH
+  c.num_envs = NUM_ENVS
+  c.num_train_steps = 6 * CHUNK
+  c.num_seed_steps = CHUNK
+  c.unsup.num_unsup_steps = CHUNK
+  c.unsup.reset_update = RESET_UPDATES
+  c.updates_per_step = UPDATES
+  c.batch_size = 16
+  c.log_frequency = CHUNK
+  c.eval_frequency = 6 * CHUNK
+  c.num_eval_episodes = 2
+  c.reward.segment_length = LENGTH
+  c.reward.reward_batch = 5
+  c.reward.max_feedback = 12
+  c.reward.num_interact = CHUNK
+  c.reward.num_episodes = 10
+  c.meta.num_meta_steps = 50
+  c.progress_bar = False
+  return c
+
+
+def _host(tree):
+  return jax.tree.map(np.asarray, jax.device_get(tree))
+
+
+@pytest.fixture(scope="module")
+def run():
+  trainer = train.Trainer(_config())
+  firsts = []
+  feedback = trainer.pbrl.feedback
+
+  def recording_feedback(ts, key, first):
+    firsts.append(bool(first))
+    return feedback(ts, key, first)
+
+  trainer.pbrl.feedback = recording_feedback
+  ts = trainer.init_state(jax.random.PRNGKey(0))
+  chunks = []
+  for step in range(0, trainer.config.num_train_steps, CHUNK):
+    before = _host(ts)
+    ts, extra = trainer.pbrl.before_chunk(ts, step)
+    after_session = _host(ts)
+    ts, metrics = trainer.train_chunk(ts)
+    chunks.append(dict(step=step, before=before, session=after_session,
+                       extra=extra, metrics=_host(metrics), after=_host(ts)))
+  return trainer, chunks, firsts
+
+
+def test_every_phase_does_updates_per_step_updates(run):
+  _, chunks, _ = run
+  counts = [int(c["after"].sac.num_updates) for c in chunks]
+  per_chunk = ITERATIONS * UPDATES
+  # seed: none; unsup: 3 per iteration; first session: the critic reset's
+  # catch-up; then 3 per iteration, the bilevel step taking one of them.
+  assert counts == [0, per_chunk, 2 * per_chunk + RESET_UPDATES,
+                    3 * per_chunk + RESET_UPDATES,
+                    4 * per_chunk + RESET_UPDATES,
+                    5 * per_chunk + RESET_UPDATES]
+  meta_steps = [float(c["metrics"].get("meta/steps", 0)) for c in chunks]
+  # Steps 248 and 298, 348 and 398 cross a multiple of N = 50; none once the
+  # budget is spent (after the session at 400).
+  assert meta_steps == [0, 0, 2, 2, 0, 0]
+
+
+def test_label_budget_cuts_the_last_session(run):
+  _, chunks, _ = run
+  spent = [int(c["session"].pbrl.total_feedback) for c in chunks]
+  assert spent == [0, 0, 5, 10, 12, 12]  # the third session labels 2, not 5
+  assert [float(c["extra"].get("pbrl/labelled", -1)) for c in chunks] == [
+      -1, -1, 5, 5, 2, -1]
+  assert int(chunks[-1]["after"].pbrl.prefs.count) == 12
+
+
+def test_critic_reset_and_catch_up_only_at_the_first_session(run):
+  _, chunks, firsts = run
+  assert firsts == [True, False, False]  # sessions at 200, 300, 400
+  first, later = chunks[2], chunks[3]
+  adam_count = lambda s: int(s.sac.critic_opt_state[0].count)
+  assert adam_count(first["session"]) == RESET_UPDATES  # fresh optimizer
+  changed = jax.tree.leaves(jax.tree.map(
+      lambda a, b: np.abs(a - b).max(), first["before"].sac.critic_params,
+      first["session"].sac.critic_params))
+  assert max(changed) > 0
+  for c in chunks[3:]:
+    assert adam_count(c["session"]) == adam_count(c["before"])
+    jax.tree.map(np.testing.assert_array_equal, c["before"].sac.critic_params,
+                 c["session"].sac.critic_params)
+  assert adam_count(later["before"]) == RESET_UPDATES + ITERATIONS * UPDATES
+
+
+def _assert_buffer_relabelled(state):
+  buffer, params = state.buffer, state.pbrl.reward.params
+  n = int(buffer.size)
+  expected = reward.mean_reward(params, buffer.obs[:n], buffer.action[:n])
+  np.testing.assert_allclose(buffer.reward[:n], expected, rtol=1e-5,
+                             atol=1e-6)
+
+
+def test_stored_reward_is_the_reward_model_after_sessions_and_meta_steps(run):
+  _, chunks, _ = run
+  for c in chunks[2:]:
+    _assert_buffer_relabelled(c["session"])  # after a feedback session
+    _assert_buffer_relabelled(c["after"])  # after bilevel steps and inserts
+  before, after = chunks[2]["session"], chunks[2]["after"]
+  moved = jax.tree.leaves(jax.tree.map(
+      lambda a, b: np.abs(a - b).max(), before.pbrl.reward.params,
+      after.pbrl.reward.params))
+  assert max(moved) > 0  # the bilevel steps changed ψ inside the chunk
+
+
+def test_buffer_flags_and_next_obs_at_episode_boundaries(run):
+  _, chunks, _ = run
+  buffer = chunks[0]["after"].buffer  # seed phase: 50 iterations x 2 envs
+  n = ITERATIONS * NUM_ENVS
+  assert int(buffer.size) == n
+  obs = buffer.obs[:n].reshape(ITERATIONS, NUM_ENVS, 2)
+  action = buffer.action[:n].reshape(ITERATIONS, NUM_ENVS, 2)
+  next_obs = buffer.next_obs[:n].reshape(ITERATIONS, NUM_ENVS, 2)
+  trunc = buffer.truncation[:n].reshape(ITERATIONS, NUM_ENVS)
+  ends = (np.arange(1, ITERATIONS + 1) % LENGTH == 0)[:, None]
+  np.testing.assert_array_equal(trunc, np.broadcast_to(ends, trunc.shape))
+  assert not buffer.terminal[:n].any()
+  # next_obs is the true next state, also at a boundary (not the reset obs).
+  np.testing.assert_allclose(
+      next_obs, obs + probe.STEP_SIZE * np.clip(action, -1, 1), atol=1e-6)
+  inside, boundary = ~ends[:-1, 0], ends[:-1, 0]
+  np.testing.assert_allclose(obs[1:][inside], next_obs[:-1][inside])
+  assert not np.isclose(obs[1:][boundary], next_obs[:-1][boundary]).all(-1).any()
+
+
+def test_recent_episode_returns_are_whole_episode_returns(run):
+  _, chunks, _ = run
+  state, metrics = chunks[0]["after"], chunks[0]["metrics"]
+  n = ITERATIONS * NUM_ENVS
+  rewards = state.buffer.true_reward[:n].reshape(ITERATIONS // LENGTH, LENGTH,
+                                                 NUM_ENVS)
+  returns = rewards.sum(1).mean(-1)  # per episode round, mean over envs
+  recent = state.recent_returns
+  np.testing.assert_allclose(recent, returns[::-1][:len(recent)], rtol=1e-5)
+  np.testing.assert_allclose(metrics["training/episode_return_recent"],
+                             returns[-1], rtol=1e-5)
+  assert int(state.num_episodes) == ITERATIONS // LENGTH * NUM_ENVS
+  assert returns[-1] < -LENGTH * 0.05  # a whole episode, not one step
+
+
+def test_episode_store_holds_whole_episodes(run):
+  trainer, chunks, _ = run
+  state = chunks[0]["after"]
+  store = state.pbrl.episodes
+  n = ITERATIONS * NUM_ENVS
+  obs = state.buffer.obs[:n].reshape(ITERATIONS // LENGTH, LENGTH, NUM_ENVS, 2)
+  assert int(store.num_committed) == ITERATIONS // LENGTH * NUM_ENVS
+  assert int(store.step) == ITERATIONS % LENGTH == 0
+  for age in range(int(store.num_stored)):
+    slot = (int(store.write_slot) - 1 - age) % store.num_slots
+    round_, env = divmod(int(store.num_committed) - 1 - age, NUM_ENVS)
+    np.testing.assert_array_equal(store.obs[slot], obs[round_, :, env])
+  # Sampled segments follow the probe's dynamics step to step: none
+  # straddles a reset.
+  seg_obs, seg_action, _ = episode_store.sample_segments(
+      store, jax.random.PRNGKey(0), 64, 3)
+  np.testing.assert_allclose(
+      seg_obs[:, 1:], seg_obs[:, :-1] + probe.STEP_SIZE * np.clip(
+          seg_action[:, :-1], -1, 1), atol=1e-6)
+
+
+def test_evaluator_return_and_success_on_the_probe():
+  length, episodes = 20, 4
+  env = envs.make("point_probe", num_envs=episodes, auto_reset=False,
+                  episode_length=length)
+  key = jax.random.PRNGKey(3)
+  start = np.asarray(env.reset(key).obs)
+
+  def simulate(policy):
+    x, ret, success = start.copy(), np.zeros(episodes), np.zeros(episodes)
+    for _ in range(length):
+      x = x + probe.STEP_SIZE * np.clip(policy(x), -1, 1)
+      distance = np.linalg.norm(x, axis=-1)
+      ret -= distance
+      success = np.maximum(success, distance < probe.SUCCESS_RADIUS)
+    return ret, success
+
+  homing = lambda x: -x / probe.STEP_SIZE
+  for policy, succeeds in ((homing, 1.0), (lambda x: 0 * x, 0.0)):
+    evaluate = evaluation.make_evaluator(
+        env, lambda params, obs, p=policy: jnp.asarray(p(obs)), length)
+    metrics = jax.jit(evaluate)(None, key)
+    ret, success = simulate(policy)
+    np.testing.assert_allclose(metrics["eval/episode_return"], ret.mean(),
+                               rtol=1e-5)
+    assert float(metrics["eval/success"]) == success.mean() == succeeds
