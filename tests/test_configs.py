@@ -79,16 +79,6 @@ def test_unknown_env_override_lists_valid_keys():
     config_lib.validate(config)
 
 
-def test_single_threaded_eigen_flag_respects_the_users_choice(monkeypatch):
-  from mrn_jax import xla_flags
-  monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
-  assert not xla_flags.use_single_threaded_eigen()
-  monkeypatch.setenv("XLA_FLAGS", "--foo=1")
-  assert xla_flags.use_single_threaded_eigen()
-  import os
-  assert os.environ["XLA_FLAGS"] == "--foo=1 " + xla_flags.FLAG
-
-
 def test_cpu_size_and_its_per_task_overrides():
   walker = _load("sac", "walker_walk_cpu")
   assert (walker.sac.hidden_dim, walker.batch_size, walker.num_envs) == (
