@@ -160,6 +160,17 @@ def chunk_size(batch: int, cost: int, num_threads: int) -> int:
   return max(even, min_work)
 
 
+def max_unsplit_batch(cost: int) -> int:
+  """The largest batch of matrices of ``cost`` FLOP each that jaxlib 0.10.2
+  never splits, whatever the thread count (``ceil(2e5 / cost)``)."""
+  return max(1, -(-MIN_WORK_PER_TASK // max(cost, 1)))
+
+
+def cholesky_cost(n: int) -> int:
+  """``CholeskyFactorization``'s cost estimate for an n×n matrix."""
+  return n * n * n // 3
+
+
 def _operand_types(line: str) -> list[str]:
   # The op's type signature ends the line: `... : (tensor<...>, ...) -> ...`.
   sig = line.rfind(" : (")

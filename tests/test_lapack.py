@@ -104,3 +104,37 @@ def test_probe_trainer_programs_have_no_fanout_lapack(probe_trainer):
   }
   for name, lowered in programs.items():
     assert lapack_check.fanout_calls(lowered.as_text()) == [], name
+
+
+def test_many_mjx_envs_step_in_groups_that_do_not_fan_out():
+  # quadruped_walk: nv = 22, so 64 envs' batched Cholesky (22³/3 FLOP each)
+  # would be split; the registry steps them as 2 groups of 32.
+  from mrn_jax import envs
+  from mrn_jax.envs import wrappers
+  env = envs.make("quadruped_walk", num_envs=64)
+  grouped = env.env  # under the auto-reset
+  assert grouped.group_size == 32
+  state = jax.eval_shape(grouped.reset, jax.random.PRNGKey(0))
+  action = jnp.zeros((64, env.action_size))
+  assert not lapack_check.fanout_calls(
+      jax.jit(grouped.step).lower(state, action).as_text())
+  one_vmap = wrappers.VmapWrapper(grouped.env, 64)  # what it replaces
+  assert lapack_check.fanout_calls(
+      jax.jit(one_vmap.step).lower(state, action).as_text())
+
+
+def test_grouped_envs_step_like_one_vmap():
+  from mrn_jax import envs
+  from mrn_jax.envs import wrappers
+  single = envs.make("point_probe", episode_length=3)
+  whole = wrappers.VmapWrapper(single, 4)
+  grouped = wrappers.VmapWrapper(single, 4, group_size=2)
+  with pytest.raises(ValueError, match="must divide"):
+    wrappers.VmapWrapper(single, 4, group_size=3)
+  key = jax.random.PRNGKey(0)
+  action = jnp.linspace(-1, 1, 8).reshape(4, 2)
+  a, b = whole.reset(key), grouped.reset(key)
+  for _ in range(4):  # across the time limit
+    a, b = whole.step(a, action), grouped.step(b, action)
+    jax.tree.map(lambda x, y: np.testing.assert_allclose(x, y, atol=1e-6),
+                 a, b)

@@ -121,6 +121,24 @@ def task_config(name: str, **overrides) -> config_dict.ConfigDict:
   return config
 
 
+def lapack_safe_group_size(env, num_envs: int) -> int:
+  """The largest divisor of ``num_envs`` whose batched MJX Cholesky (nv×nv,
+  of the mass matrix and of Newton's Hessian) jaxlib 0.10.2 runs unsplit on
+  CPU; ``num_envs`` on other backends and for envs without an MJX model."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from mrn_jax import lapack_check  # pylint: disable=import-outside-toplevel
+
+  if jax.default_backend() != "cpu":
+    return num_envs
+  try:
+    nv = int(env.mj_model.nv)
+  except NotImplementedError:  # pure-JAX tasks (the probe)
+    return num_envs
+  limit = lapack_check.max_unsplit_batch(lapack_check.cholesky_cost(nv))
+  return max(d for d in range(1, num_envs + 1)
+             if num_envs % d == 0 and d <= limit)
+
+
 def make(name: str, num_envs: Optional[int] = None, *, auto_reset: bool = True,
          **overrides):
   """Builds a registered task.
@@ -151,7 +169,8 @@ def make(name: str, num_envs: Optional[int] = None, *, auto_reset: bool = True,
                                 int(config.action_repeat))
   if num_envs is None:
     return env
-  env = wrappers.VmapWrapper(env, num_envs)
+  env = wrappers.VmapWrapper(env, num_envs, lapack_safe_group_size(env,
+                                                                   num_envs))
   if auto_reset:
     env = wrappers.AutoResetWrapper(env)
   return env

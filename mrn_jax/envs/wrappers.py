@@ -58,17 +58,38 @@ class EpisodeWrapper(playground_wrapper.Wrapper):
 
 
 class VmapWrapper(playground_wrapper.Wrapper):
-  """Steps ``num_envs`` copies in one ``vmap``; ``reset`` takes one key."""
+  """Steps ``num_envs`` copies in one ``vmap``; ``reset`` takes one key.
 
-  def __init__(self, env, num_envs: int):
+  With ``group_size < num_envs`` the envs step as a ``lax.map`` over groups
+  of ``group_size`` (a divisor of ``num_envs``), each group one ``vmap``. On
+  CPU the registry uses this to keep MJX's batched Cholesky below the batch
+  that jaxlib 0.10.2 fans out into XLA's thread pool (see
+  :mod:`mrn_jax.lapack_check`), where concurrent calls can deadlock.
+  """
+
+  def __init__(self, env, num_envs: int, group_size: int | None = None):
     super().__init__(env)
     self.num_envs = num_envs
+    self.group_size = num_envs if group_size is None else group_size
+    if self.group_size < 1 or num_envs % self.group_size:
+      raise ValueError(f"group_size {group_size} must divide num_envs "
+                       f"{num_envs}")
 
   def reset(self, rng):
-    return jax.vmap(self.env.reset)(jax.random.split(rng, self.num_envs))
+    return self._map(self.env.reset, jax.random.split(rng, self.num_envs))
 
   def step(self, state, action):
-    return jax.vmap(self.env.step)(state, action)
+    return self._map(self.env.step, state, action)
+
+  def _map(self, fn, *args):
+    if self.group_size == self.num_envs:
+      return jax.vmap(fn)(*args)
+    groups = self.num_envs // self.group_size
+    split = lambda x: x.reshape((groups, self.group_size) + x.shape[1:])
+    out = jax.lax.map(lambda a: jax.vmap(fn)(*a),
+                      jax.tree.map(split, args))
+    return jax.tree.map(lambda x: x.reshape((self.num_envs,) + x.shape[2:]),
+                        out)
 
 
 class AutoResetWrapper(playground_wrapper.Wrapper):
