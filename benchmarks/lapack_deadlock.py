@@ -62,18 +62,7 @@ def _build(name: str, hidden: tuple[int, ...]):
   if name == "feedback":
     from experiments.configs import mrn
     from mrn_jax import train
-    c = mrn.get_config("tiny")
-    c.task = "point_probe"
-    c.env_overrides.episode_length = 50
-    c.num_seed_steps = 100
-    c.unsup.num_unsup_steps = 100
-    c.log_frequency = 100
-    c.num_eval_episodes = 4
-    c.reward.segment_length = 10
-    c.reward.max_feedback = 20  # later sessions query nothing, same program
-    c.reward.reward_batch = 5
-    c.reward.num_interact = 100
-    c.progress_bar = False
+    c = mrn.get_config("probe")  # later sessions query nothing, same program
     trainer = train.Trainer(c)
     box = {"ts": trainer.init_state(jax.random.key(0))}
     for _ in range(2):  # seed and unsupervised chunks fill the buffer
@@ -88,35 +77,11 @@ def _build(name: str, hidden: tuple[int, ...]):
 
 
 def _flax_critic(hidden):
-  """networks.Critic with flax's (LAPACK) orthogonal init."""
+  """networks.Critic with flax's (LAPACK, batched under the heads' vmap)
+  orthogonal init: the code path before the fix."""
   import flax.linen as nn
-  import jax.numpy as jnp
-
-  init = nn.initializers.orthogonal()
-
-  class MLP(nn.Module):
-    hidden_sizes: tuple[int, ...]
-    output_size: int
-
-    @nn.compact
-    def __call__(self, x):
-      for size in self.hidden_sizes:
-        x = nn.relu(nn.Dense(size, kernel_init=init)(x))
-      return nn.Dense(self.output_size, kernel_init=init)(x)
-
-  class Critic(nn.Module):
-    hidden_sizes: tuple[int, ...]
-    num_critics: int = 2
-
-    @nn.compact
-    def __call__(self, obs, action):
-      heads = nn.vmap(
-          MLP, variable_axes={"params": 0}, split_rngs={"params": True},
-          in_axes=None, out_axes=0, axis_size=self.num_critics)
-      x = jnp.concatenate([obs, action], axis=-1)
-      return heads(self.hidden_sizes, 1)(x)[..., 0]
-
-  return Critic(hidden)
+  from mrn_jax.rl import networks
+  return networks.Critic(hidden, kernel_init=nn.initializers.orthogonal())
 
 
 def child(name: str, first: int, last: int, hidden: tuple[int, ...]):

@@ -18,7 +18,7 @@ def _load(variant, arg):
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("arg", ["tiny", "demo", "walker_walk_cpu",
+@pytest.mark.parametrize("arg", ["tiny", "probe", "demo", "walker_walk_cpu",
                                  "quadruped_walk_cpu", *tasks.TASKS])
 def test_config_loads_and_validates(variant, arg):
   config = _load(variant, arg)

@@ -76,19 +76,7 @@ def test_sac_init_and_reset_call_no_lapack():
 
 @pytest.fixture(scope="module")
 def probe_trainer():
-  c = mrn.get_config("tiny")
-  c.task = "point_probe"
-  c.env_overrides.episode_length = 50
-  c.num_seed_steps = 100
-  c.unsup.num_unsup_steps = 100
-  c.log_frequency = 100
-  c.num_eval_episodes = 4
-  c.reward.segment_length = 10
-  c.reward.max_feedback = 20
-  c.reward.reward_batch = 5
-  c.reward.num_interact = 100
-  c.meta.num_meta_steps = 50
-  c.progress_bar = False
+  c = mrn.get_config("probe")
   trainer = train.Trainer(c)
   ts = jax.eval_shape(trainer.init_state, jax.random.key(0))
   return trainer, ts

@@ -14,21 +14,7 @@ from mrn_jax.envs import probe
 
 
 def _probe(module, **changes):
-  c = module.get_config("tiny")
-  c.task = "point_probe"
-  c.env_overrides.episode_length = 50
-  c.num_train_steps = 1000
-  c.num_seed_steps = 100
-  c.unsup.num_unsup_steps = 100
-  c.log_frequency = 100
-  c.eval_frequency = 500
-  c.num_eval_episodes = 4
-  c.reward.segment_length = 10
-  c.reward.max_feedback = 20
-  c.reward.reward_batch = 5
-  c.reward.num_interact = 100
-  c.meta.num_meta_steps = 50
-  c.progress_bar = False
+  c = module.get_config("probe")
   for k, v in changes.items():
     section = c
     *parents, leaf = k.split(".")

@@ -100,6 +100,27 @@ def cpu(config, task: str):
   return config
 
 
+def probe(config):
+  """The tests' size: ``tiny`` on the pure-JAX ``point_probe`` task (compiles
+  in seconds), 1000 steps, feedback every 100 steps from step 200."""
+  tiny(config)
+  config.task = "point_probe"
+  config.env_overrides.episode_length = 50
+  config.num_train_steps = 1000
+  config.num_seed_steps = 100
+  config.unsup.num_unsup_steps = 100
+  config.log_frequency = 100
+  config.eval_frequency = 500
+  config.num_eval_episodes = 4
+  config.reward.segment_length = 10
+  config.reward.max_feedback = 20
+  config.reward.reward_batch = 5
+  config.reward.num_interact = 100
+  config.meta.num_meta_steps = 50
+  config.progress_bar = False
+  return config
+
+
 def demo(config):
   """The CLI's no-argument run: a few CPU minutes on cheetah_run, 50 labels."""
   config.task = "cheetah_run"
@@ -121,9 +142,12 @@ def demo(config):
 
 
 def select(config, arg: str):
-  """``tiny``, ``demo``, ``<task>`` (paper values) or ``<task>_cpu``."""
+  """``tiny``, ``probe``, ``demo``, ``<task>`` (paper values) or
+  ``<task>_cpu``."""
   if arg == "tiny":
     return tiny(config)
+  if arg == "probe":
+    return probe(config)
   if arg == "demo":
     return demo(config)
   if arg.endswith("_cpu"):

@@ -9,7 +9,7 @@ can deadlock jaxlib 0.10.2's CPU thread pool).
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import flax.linen as nn
 import jax
@@ -25,12 +25,13 @@ class MLP(nn.Module):
 
   hidden_sizes: Sequence[int]
   output_size: int
+  kernel_init: Callable = _ORTHOGONAL
 
   @nn.compact
   def __call__(self, x):
     for size in self.hidden_sizes:
-      x = nn.relu(nn.Dense(size, kernel_init=_ORTHOGONAL)(x))
-    return nn.Dense(self.output_size, kernel_init=_ORTHOGONAL)(x)
+      x = nn.relu(nn.Dense(size, kernel_init=self.kernel_init)(x))
+    return nn.Dense(self.output_size, kernel_init=self.kernel_init)(x)
 
 
 class Actor(nn.Module):
@@ -56,6 +57,7 @@ class Critic(nn.Module):
 
   hidden_sizes: Sequence[int]
   num_critics: int = 2
+  kernel_init: Callable = _ORTHOGONAL
 
   @nn.compact
   def __call__(self, obs, action):
@@ -63,7 +65,7 @@ class Critic(nn.Module):
         MLP, variable_axes={"params": 0}, split_rngs={"params": True},
         in_axes=None, out_axes=0, axis_size=self.num_critics)
     x = jnp.concatenate([obs, action], axis=-1)
-    return heads(self.hidden_sizes, 1)(x)[..., 0]
+    return heads(self.hidden_sizes, 1, self.kernel_init)(x)[..., 0]
 
 
 def sample_tanh_gaussian(key, mean, log_std):
