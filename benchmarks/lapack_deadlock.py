@@ -15,6 +15,11 @@ Programs:
     init in the critic (the old code path: one batched QR per layer).
   critic_reset: the project's ``SAC.reset_critic`` under jit.
   feedback: the tiny probe PbRL trainer's feedback session.
+  chunk: that trainer's train chunk (100 env steps with MRN updates).
+  rollout: 20 steps of quadruped_walk at 64 envs as ``envs.make`` builds it
+    (two groups of 32, whose batched Cholesky is not split).
+  rollout_one_vmap: the same with all 64 envs in one vmap (the old path: the
+    batched Cholesky is split across the pool).
 
 Usage:
   python benchmarks/lapack_deadlock.py --programs qr3,critic_reset \
@@ -36,7 +41,8 @@ import subprocess
 import sys
 import time
 
-PROGRAMS = ("qr3", "critic_reset_flax", "critic_reset", "feedback")
+PROGRAMS = ("qr3", "critic_reset_flax", "critic_reset", "feedback", "chunk",
+            "rollout", "rollout_one_vmap")
 
 
 # -- child: build one program and run it, one line per finished iteration --
@@ -59,7 +65,25 @@ def _build(name: str, hidden: tuple[int, ...]):
     reset = jax.jit(sac.reset_critic)
     return lambda i: reset(state, jax.random.key(i))
 
-  if name == "feedback":
+  if name in ("rollout", "rollout_one_vmap"):
+    from mrn_jax import envs
+    from mrn_jax.envs import wrappers
+    env = envs.make("quadruped_walk", num_envs=64)
+    if name == "rollout_one_vmap":  # swap the grouped vmap for one vmap
+      env = wrappers.AutoResetWrapper(wrappers.VmapWrapper(env.env.env, 64))
+    actions = jax.random.uniform(jax.random.key(1), (20, 64, env.action_size),
+                                 minval=-1.0, maxval=1.0)
+    roll = jax.jit(lambda s: jax.lax.scan(
+        lambda s, a: (env.step(s, a), None), s, actions)[0])
+    box = {"state": jax.jit(env.reset)(jax.random.key(0))}
+
+    def run_rollout(i):
+      del i
+      box["state"] = roll(box["state"])
+      return box["state"].obs
+    return run_rollout
+
+  if name in ("feedback", "chunk"):
     from experiments.configs import mrn
     from mrn_jax import train
     c = mrn.get_config("probe")  # later sessions query nothing, same program
@@ -67,10 +91,16 @@ def _build(name: str, hidden: tuple[int, ...]):
     box = {"ts": trainer.init_state(jax.random.key(0))}
     for _ in range(2):  # seed and unsupervised chunks fill the buffer
       box["ts"], _ = trainer.train_chunk(box["ts"])
+    if name == "chunk":  # labels, so the chunks run MRN's bilevel steps
+      box["ts"], _ = trainer.pbrl.feedback(box["ts"], jax.random.key(0),
+                                           jnp.asarray(True))
 
     def run(i):
-      box["ts"], metrics = trainer.pbrl.feedback(
-          box["ts"], jax.random.key(i), jnp.asarray(True))
+      if name == "chunk":
+        box["ts"], metrics = trainer.train_chunk(box["ts"])
+      else:
+        box["ts"], metrics = trainer.pbrl.feedback(
+            box["ts"], jax.random.key(i), jnp.asarray(True))
       return metrics
     return run
   raise ValueError(name)
