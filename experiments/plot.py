@@ -3,7 +3,7 @@
 Usage::
 
   python experiments/plot.py RUN_DIR [RUN_DIR ...] [--out curves.png]
-      [--metric eval/episode_return] [--min_step 0]
+      [--metric eval/episode_return[,eval/success]] [--max_step 0]
 
 Runs are grouped by ``algo`` and ``task`` from each ``config.json``; the
 table prints, per group, the mean ± std over runs of the metric at the last
@@ -53,36 +53,51 @@ def summarise(runs, metric: str):
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("runs", nargs="+")
-  parser.add_argument("--metric", default="eval/episode_return")
+  parser.add_argument("--metric", default="eval/episode_return",
+                      help="one metric, or several comma-separated (one "
+                      "panel each)")
+  parser.add_argument("--max_step", type=int, default=0,
+                      help="leave out rows after this step (0: keep all)")
   parser.add_argument("--out", default="")
   args = parser.parse_args(argv)
-  runs = []
-  for r in args.runs:
-    if not os.path.exists(os.path.join(r, "metrics.csv")):
-      print(f"skipping {r}: no metrics.csv yet")
-      continue
-    runs.append(load_run(r, args.metric))
-  groups = summarise(runs, args.metric)
-  print(f"| algo | task | seeds | last common step | {args.metric} mean ± std |")
-  print("|---|---|---|---|---|")
-  for (algo, task), (steps, table, seeds) in sorted(groups.items()):
-    if len(steps) == 0:
-      continue
-    last = table[:, -1]
-    print(f"| {algo} | {task} | {len(seeds)} | {steps[-1]} | "
-          f"{last.mean():.1f} ± {last.std():.1f} |")
+  metrics = args.metric.split(",")
+  panels = []
+  for metric in metrics:
+    runs = []
+    for r in args.runs:
+      if not os.path.exists(os.path.join(r, "metrics.csv")):
+        print(f"skipping {r}: no metrics.csv yet")
+        continue
+      algo, task, seed, steps, values = load_run(r, metric)
+      if args.max_step:
+        keep = steps <= args.max_step
+        steps, values = steps[keep], values[keep]
+      runs.append((algo, task, seed, steps, values))
+    groups = summarise(runs, metric)
+    panels.append((metric, groups))
+    print(f"| algo | task | seeds | last common step | {metric} mean ± std |")
+    print("|---|---|---|---|---|")
+    for (algo, task), (steps, table, seeds) in sorted(groups.items()):
+      if len(steps) == 0:
+        continue
+      last = table[:, -1]
+      print(f"| {algo} | {task} | {len(seeds)} | {steps[-1]} | "
+            f"{last.mean():.2f} ± {last.std():.2f} |")
   if args.out:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for (algo, task), (steps, table, seeds) in sorted(groups.items()):
-      mean, std = table.mean(0), table.std(0)
-      ax.plot(steps, mean, label=f"{algo} {task} ({len(seeds)} seeds)")
-      ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel(args.metric)
-    ax.legend()
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4),
+                             squeeze=False)
+    for ax, (metric, groups) in zip(axes[0], panels):
+      for (algo, task), (steps, table, seeds) in sorted(groups.items()):
+        mean, std = table.mean(0), table.std(0)
+        n = len(seeds)
+        ax.plot(steps, mean, label=f"{algo} {task} ({n} seed{'s' * (n != 1)})")
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+      ax.set_xlabel("environment steps")
+      ax.set_ylabel(metric)
+      ax.legend(fontsize="small")
     fig.tight_layout()
     fig.savefig(args.out, dpi=120)
     print(f"wrote {args.out}")
