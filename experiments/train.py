@@ -10,12 +10,19 @@ Examples::
       --config.num_train_steps=20000 --workdir runs/x
   mrn-train --config experiments/configs/mrn.py:walker_walk \
       --config.reward.teacher=mistake --config.reward.feed_type=2
+
+Exit codes: 0 done; 1 a NaN/Inf stopped the run (the last good checkpoint is
+kept); 2 bad input (config, workdir, checkpoint), before compiling; 75 the
+watchdog found a stalled call (stacks in ``<workdir>/stall-<step>.txt``;
+relaunch to resume); 130/143 SIGINT/SIGTERM, after a checkpoint at the next
+chunk boundary (relaunch to resume). ``--verbosity=0`` shows the INFO logs
+of orbax/absl/JAX that are hidden by default.
 """
 
 import os
 import sys
 
-from absl import app, flags
+from absl import app, flags, logging
 from ml_collections import config_flags
 
 _CONFIGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
@@ -31,27 +38,67 @@ _CACHE = flags.DEFINE_string(
     "persistent XLA compilation cache directory ('' disables it)")
 
 
+def _parse_flags(argv):
+  """absl's flag parsing, with bad flags reported in one line (exit 2)."""
+  try:
+    rest = flags.FLAGS(argv)
+    _ = _CONFIG.value.algo  # a config file that failed to load raises here
+  except flags.Error as e:
+    lines = [line.strip() for line in str(e).splitlines() if line.strip()]
+    _fail(" ".join(lines[:1] + lines[-1:] if len(lines) > 1 else lines), 2)
+  except (OSError, ValueError, TypeError) as e:
+    lines = [line.strip() for line in str(e).splitlines() if line.strip()]
+    _fail(f"--config: {' '.join(lines[-3:])}", 2)
+  except (KeyError, AttributeError) as e:  # an override of a missing field
+    name = str(e).strip("'\"")
+    bad = [a for a in argv if a.startswith("--config.") and
+           a.split("=", 1)[0].split(".")[-1] == name]
+    _fail(f"unknown config field {name!r} in {bad[0] if bad else '--config'}"
+          " (a --config.<field> flag can only set fields the config file "
+          "defines)", 2)
+  if len(rest) > 1:
+    _fail(f"unexpected arguments: {rest[1:]}", 2)
+  return rest
+
+
 def _run(argv):
-  if len(argv) > 1:
-    raise app.UsageError(f"unexpected arguments: {argv[1:]}")
+  del argv  # checked by _parse_flags
+  if not flags.FLAGS["verbosity"].present:
+    # absl turns its default (warning) into info after parsing; keep the
+    # console to our own lines unless --verbosity=0 (or 1) asks for more.
+    logging.set_verbosity(logging.WARNING)
   import jax
   if _CACHE.value:
     jax.config.update("jax_compilation_cache_dir", _CACHE.value)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-  from mrn_jax import config as config_lib, summary, train
+  from mrn_jax import checkpoint, config as config_lib, logger, summary, train
   config = _CONFIG.value
   try:
     config_lib.validate(config)
   except config_lib.ConfigError as e:
-    sys.exit(f"error: {e}")
+    _fail(e, 2)
   print(f"mrn_jax: {config.algo} on {config.task}, {config.num_train_steps} "
         f"steps, workdir {_WORKDIR.value}", flush=True)
-  final = train.train(config, _WORKDIR.value)
+  try:
+    final = train.train(config, _WORKDIR.value)
+  except (config_lib.ConfigError, logger.RunDirError,
+          checkpoint.CheckpointError) as e:
+    _fail(e, 2)  # bad input, found before compiling
+  except train.NonFiniteError as e:
+    _fail(e, 1)
+  except train.Interrupted as e:
+    print(f"mrn_jax: {e}", file=sys.stderr, flush=True)
+    sys.exit(128 + e.signum)  # 130 for SIGINT, 143 for SIGTERM
   print(summary.format_summary(config, final, _WORKDIR.value), flush=True)
 
 
+def _fail(error, code: int):
+  print(f"error: {error}", file=sys.stderr, flush=True)
+  sys.exit(code)
+
+
 def main():
-  app.run(_run)
+  app.run(_run, flags_parser=_parse_flags)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,34 @@
-"""Checkpoints of the whole train state (orbax), for crash-safe resumption."""
+"""Checkpoints of the whole train state (orbax), for crash-safe resumption.
+
+Each checkpoint is one orbax step directory, written to a temporary directory
+and renamed when complete, so a process killed mid-save leaves the previous
+checkpoints untouched. Its custom metadata records a format number, the path,
+shape, dtype and CRC-32 of every leaf: a restore checks the structure against
+the run's own state first (a checkpoint of another config or version fails
+with a message naming the leaves that differ) and the checksums after (a
+truncated or damaged checkpoint is moved aside to ``corrupt-<step>`` and the
+previous one is used, with a warning).
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import sys
+import zlib
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
+
+FORMAT = 1  # bump when the layout of the saved tree changes
+
+
+class CheckpointError(RuntimeError):
+  """A checkpoint that cannot belong to this run (another config/version),
+  or a directory with no readable checkpoint left."""
 
 
 def _flat(state) -> dict:
@@ -15,41 +37,143 @@ def _flat(state) -> dict:
           if x.size > 0}
 
 
+def _crc(x) -> int:
+  a = np.ascontiguousarray(np.asarray(x))
+  return zlib.crc32(a.view(np.uint8).reshape(-1).data) & 0xFFFFFFFF
+
+
+def describe(state) -> list:
+  """``[path, shape, dtype]`` of every leaf, as stored in the metadata."""
+  return [[jax.tree_util.keystr(path), list(np.shape(x)), str(np.dtype(x.dtype))]
+          for path, x in jax.tree_util.tree_flatten_with_path(state)[0]]
+
+
+def _warn(message: str) -> None:
+  print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
 class Checkpointer:
   """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the last 2.
 
   ``restore_latest(template)`` returns ``None`` when nothing was saved, so a
   relaunch with the same workdir resumes where the last checkpoint left off.
   The template (a freshly initialised state) gives the tree structure and the
-  zero-size leaves.
+  zero-size leaves. ``restored_step`` is the step of the checkpoint it used.
   """
 
-  def __init__(self, directory: str, max_to_keep: int = 2):
+  def __init__(self, directory: str, max_to_keep: int = 2,
+               warn: Callable[[str], None] = _warn):
     self.directory = os.path.abspath(directory)
+    self.warn = warn
+    self.restored_step: int | None = None
     self.manager = ocp.CheckpointManager(
         self.directory,
-        options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep,
-                                             create=True))
+        options=ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, create=True,
+            enable_async_checkpointing=False, cleanup_tmp_directories=True))
+
+  def steps(self) -> list[int]:
+    return sorted(self.manager.all_steps())
 
   def save(self, step: int, state) -> None:
     if self.manager.latest_step() == step:
       return
-    self.manager.save(step, args=ocp.args.StandardSave(_flat(state)))
+    flat = _flat(state)
+    meta = {"mrn_jax_format": FORMAT, "leaves": describe(state),
+            "crc32": {k: _crc(v) for k, v in flat.items()}}
+    self.manager.save(step, args=ocp.args.StandardSave(flat),
+                      custom_metadata=meta)
     self.manager.wait_until_finished()
 
-  def restore_latest(self, template):
-    step = self.manager.latest_step()
-    if step is None:
-      return None
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _flat(template))
+  def restore_flat(self, step: int | None = None) -> dict:
+    """The saved leaves of ``step`` (default: the latest) as numpy arrays by
+    name, without a template (for comparing runs)."""
+    step = self.manager.latest_step() if step is None else step
+    flat = self.manager.restore(step, args=ocp.args.StandardRestore())
+    return {k: np.asarray(v) for k, v in flat.items()}
+
+  def _check_structure(self, step: int, meta: dict, template) -> None:
+    fmt = meta.get("mrn_jax_format")
+    if fmt is None:
+      return  # written before the format was recorded: checked by orbax
+    where = f"the checkpoint {self.directory}/{step}"
+    if not isinstance(fmt, int) or fmt > FORMAT:
+      raise CheckpointError(
+          f"{where} has format {fmt!r}, newer than this mrn_jax's ({FORMAT}); "
+          "resume it with the version that wrote it, or use a new workdir")
+    saved, ours = meta["leaves"], describe(template)
+    if saved == ours:
+      return
+    diffs = [f"{s[0]} {tuple(s[1])} {s[2]} there, {tuple(o[1])} {o[2]} here"
+             for s, o in zip(saved, ours) if s != o][:3]
+    if len(saved) != len(ours):
+      diffs.insert(0, f"{len(saved)} leaves there, {len(ours)} here")
+    raise CheckpointError(
+        f"{where} does not match this run's state (another config, e.g. "
+        "replay_capacity or network sizes, or another mrn_jax version): "
+        + "; ".join(diffs) + ". Use a new workdir.")
+
+  def _restore_step(self, step: int, template):
+    """The state of ``step``; raises CheckpointError on a mismatch and any
+    other exception when the checkpoint is unreadable."""
+    # Read directly: orbax only logs an unparseable file and carries on.
+    with open(os.path.join(self.directory, str(step), "_CHECKPOINT_METADATA"),
+              encoding="utf-8") as f:
+      meta = json.load(f).get("custom_metadata") or {}
+    self._check_structure(step, meta, template)
+    flat_template = _flat(template)
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, flat_template)
     try:
-      flat = self.manager.restore(step,
-                                  args=ocp.args.StandardRestore(abstract))
+      flat = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
     except ValueError as e:
-      raise ValueError(
+      if "mrn_jax_format" in meta:
+        raise  # the structure matched: unreadable data
+      raise CheckpointError(
           f"the checkpoint at {self.directory}/{step} does not match this "
           "run's state (a changed config, e.g. replay_capacity or network "
           f"sizes?); use a new workdir. Details: {e}") from None
+    crcs = meta.get("crc32")
+    if crcs is not None:
+      bad = [k for k, v in flat.items() if _crc(v) != crcs.get(k)]
+      if bad:
+        raise IOError(f"checksum mismatch in {len(bad)} arrays ({bad[0]}, ...)")
     leaves, treedef = jax.tree.flatten(template)
     restored = [flat.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]
-    return jax.tree.unflatten(treedef, [jnp.asarray(x) for x in restored])
+    return jax.tree.unflatten(
+        treedef, [jnp.asarray(r, dtype=x.dtype) for r, x in
+                  zip(restored, leaves)])
+
+  def _move_aside(self, step: int) -> str:
+    src = os.path.join(self.directory, str(step))
+    dst = os.path.join(self.directory, f"corrupt-{step}")
+    n = 1
+    while os.path.exists(dst):
+      n += 1
+      dst = os.path.join(self.directory, f"corrupt-{step}-{n}")
+    os.rename(src, dst)
+    self.manager.reload()
+    return dst
+
+  def restore_latest(self, template):
+    """The newest readable checkpoint restored into ``template``'s structure,
+    or ``None`` when there is none. Unreadable ones are moved aside."""
+    moved = []
+    for step in sorted(self.manager.all_steps(), reverse=True):
+      try:
+        state = self._restore_step(step, template)
+      except CheckpointError:
+        raise
+      except Exception as e:  # pylint: disable=broad-except
+        dst = self._move_aside(step)
+        moved.append(dst)
+        self.warn(f"checkpoint {self.directory}/{step} is unreadable "
+                  f"({type(e).__name__}: {str(e).splitlines()[0][:200]}); "
+                  f"moved to {dst}, trying the previous one")
+        continue
+      self.restored_step = step
+      return state
+    if moved:
+      raise CheckpointError(
+          f"no readable checkpoint left in {self.directory} (moved aside: "
+          f"{', '.join(moved)}); use a new workdir to start over")
+    return None

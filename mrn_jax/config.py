@@ -6,6 +6,8 @@ milliseconds instead of after a compile.
 
 from __future__ import annotations
 
+import math
+
 from mrn_jax.envs import registry
 
 ALGOS = ("sac", "pebble", "mrn")
@@ -74,11 +76,18 @@ def validate(config) -> None:
          config.checkpoint_frequency % config.log_frequency == 0,
          "checkpoint_frequency",
          "must be 0 or a non-negative multiple of log_frequency")
+  for field in ("watchdog_factor", "watchdog_min_s"):
+    value = config.get(field, 1.0)  # configs without it get the default
+    _check(isinstance(value, (int, float)) and not isinstance(value, bool)
+           and math.isfinite(value) and value >= 0, field,
+           f"must be a finite number >= 0 (0 disables the watchdog), got "
+           f"{value!r}")
   for field in ("discount", "tau"):
     value = config.sac[field]
     _check(0.0 < value <= 1.0, f"sac.{field}", f"must be in (0, 1], got {value}")
   for field in ("actor_lr", "critic_lr", "alpha_lr", "init_temperature"):
-    _check(config.sac[field] > 0, f"sac.{field}", "must be > 0")
+    _check(math.isfinite(config.sac[field]) and config.sac[field] > 0,
+           f"sac.{field}", f"must be finite and > 0, got {config.sac[field]}")
   if is_pbrl(config):
     _validate_pbrl(config, task_config)
 

@@ -1,12 +1,127 @@
-"""Run-directory logging: resolved config, CSV, TensorBoard, progress bar."""
+"""Run-directory logging: resolved config, CSV, TensorBoard, progress bar.
+
+Crash safety: ``config.json`` and every full rewrite of ``metrics.csv`` go to
+a temporary file that replaces the old one (``os.replace``), rows are
+appended whole; a row cut short by a kill (no final newline) is dropped on
+resume, and so is every row after the checkpoint the run resumes from
+(TensorBoard hides those events too: ``purge_step``).
+"""
 
 from __future__ import annotations
 
 import csv
+import io
+import json
+import math
 import os
 from typing import Mapping
 
 import tqdm
+
+# Fields that may change between launches on one workdir: they change neither
+# the state nor the rows a run writes (num_train_steps extends a run).
+RESUMABLE_FIELDS = ("num_train_steps", "progress_bar", "checkpoint_frequency",
+                    "watchdog_factor", "watchdog_min_s")
+
+
+# Columns that measure time, the only ones allowed to differ between a resumed
+# and an uninterrupted run.
+TIMING_COLUMNS = ("training/steps_per_s",)
+
+
+def read_metrics(workdir: str, drop_timing: bool = True) -> list[dict]:
+  """The rows of ``metrics.csv`` as raw strings ("" for a missing metric)."""
+  with open(os.path.join(workdir, "metrics.csv"), newline="") as f:
+    rows = list(csv.DictReader(f))
+  if drop_timing:
+    rows = [{k: v for k, v in r.items() if k not in TIMING_COLUMNS}
+            for r in rows]
+  return rows
+
+
+class RunDirError(ValueError):
+  """The workdir cannot hold this run; the message says why."""
+
+
+def _atomic_write(path: str, text: str) -> None:
+  tmp = f"{path}.tmp-{os.getpid()}"
+  with open(tmp, "w", newline="") as f:
+    f.write(text)
+    f.flush()
+    os.fsync(f.fileno())
+  os.replace(tmp, path)
+
+
+def _flatten(d: Mapping, prefix: str = "") -> dict:
+  out = {}
+  for k, v in d.items():
+    if isinstance(v, Mapping):
+      out.update(_flatten(v, f"{prefix}{k}."))
+    else:
+      out[f"{prefix}{k}"] = v
+  return out
+
+
+def check_workdir(workdir: str, config) -> None:
+  """Raises :class:`RunDirError` unless ``workdir`` can hold this run.
+
+  Writes nothing that stays: a probe file is created and removed. A workdir
+  whose ``config.json`` differs from ``config`` in a field outside
+  :data:`RESUMABLE_FIELDS` belongs to another run.
+  """
+  if not workdir:
+    raise RunDirError("--workdir is empty")
+  if os.path.exists(workdir) and not os.path.isdir(workdir):
+    raise RunDirError(f"workdir {workdir} exists and is not a directory")
+  try:
+    os.makedirs(workdir, exist_ok=True)
+    probe = os.path.join(workdir, f".write-test-{os.getpid()}")
+    with open(probe, "w") as f:
+      f.write("ok")
+    os.remove(probe)
+  except OSError as e:
+    raise RunDirError(f"workdir {workdir} is not writable: "
+                      f"{e.strerror or e}") from None
+  path = os.path.join(workdir, "config.json")
+  if not os.path.exists(path):
+    return
+  try:
+    with open(path) as f:
+      saved = _flatten(json.load(f))
+  except (OSError, ValueError) as e:
+    raise RunDirError(f"{path} is unreadable ({e}); move it away or use a "
+                      "new workdir") from None
+  ours = _flatten(json.loads(config.to_json_best_effort()))
+  diffs = [f"{k}={ours[k]!r} here, {saved[k]!r} there"
+           for k in ours if k in saved and k not in RESUMABLE_FIELDS
+           and saved[k] != ours[k]]
+  if diffs:
+    raise RunDirError(
+        f"workdir {workdir} holds a run of another config ("
+        + "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
+        + "); use a new workdir (only " + ", ".join(RESUMABLE_FIELDS)
+        + " may change on resume)")
+
+
+def _read_rows(path: str, resume_step: int):
+  """Header and rows (raw strings) of ``metrics.csv`` up to ``resume_step``."""
+  with open(path, newline="") as f:
+    text = f.read()
+  if text and not text.endswith("\n"):
+    text = text[: text.rfind("\n") + 1]  # a row cut short by a kill
+  reader = csv.DictReader(io.StringIO(text))
+  fields = list(reader.fieldnames or ["step"])
+  rows = []
+  for row in reader:
+    if None in row or any(v is None for v in row.values()):
+      continue  # malformed
+    try:
+      step = int(row["step"])
+    except (KeyError, ValueError):
+      continue
+    if step <= resume_step:
+      rows.append(row)
+  return fields, rows
 
 
 class RunLogger:
@@ -14,30 +129,27 @@ class RunLogger:
 
   The CSV header is the union of keys seen so far; when a new key shows up
   the file is rewritten with the wider header, so no column is ever lost.
+  A metric missing from a row (not produced by that chunk) is left empty.
   """
 
   def __init__(self, workdir: str, config, total_steps: int,
                progress_bar: bool = True, resume_step: int | None = None):
     os.makedirs(workdir, exist_ok=True)
     self.workdir = workdir
-    with open(os.path.join(workdir, "config.json"), "w") as f:
-      f.write(config.to_json_best_effort(indent=2))
+    _atomic_write(os.path.join(workdir, "config.json"),
+                  config.to_json_best_effort(indent=2))
     self.csv_path = os.path.join(workdir, "metrics.csv")
     self.rows: list[dict] = []
     self.fields: list[str] = ["step"]
     if resume_step is not None and os.path.exists(self.csv_path):
       # Keep the rows up to the checkpoint we resume from; later ones are
       # redone (a crash after the checkpoint loses nothing else).
-      with open(self.csv_path, newline="") as f:
-        reader = csv.DictReader(f)
-        self.fields = list(reader.fieldnames or ["step"])
-        for row in reader:
-          if int(row["step"]) <= resume_step:
-            self.rows.append({k: (int(v) if k == "step" else float(v))
-                              for k, v in row.items() if v != ""})
+      self.fields, self.rows = _read_rows(self.csv_path, resume_step)
       self._rewrite()
     from tensorboardX import SummaryWriter  # heavy import, only when logging
-    self.tb = SummaryWriter(os.path.join(workdir, "tb"))
+    self.tb = SummaryWriter(
+        os.path.join(workdir, "tb"),
+        purge_step=None if resume_step is None else resume_step + 1)
     self.bar = tqdm.tqdm(total=total_steps, unit="step", dynamic_ncols=True,
                          disable=not progress_bar, mininterval=1.0,
                          initial=resume_step or 0)
@@ -46,7 +158,7 @@ class RunLogger:
   def write(self, step: int, metrics: Mapping[str, float]) -> None:
     row = {"step": int(step), **{k: float(v) for k, v in metrics.items()}}
     for key, value in row.items():
-      if key != "step":
+      if key != "step" and math.isfinite(value):
         self.tb.add_scalar(key, value, step)
     new = [k for k in row if k not in self.fields]
     self.fields.extend(new)
@@ -60,19 +172,23 @@ class RunLogger:
       self.last_eval = {k: v for k, v in row.items() if k.startswith("eval/")}
 
   def _rewrite(self) -> None:
-    with open(self.csv_path, "w", newline="") as f:
-      writer = csv.DictWriter(f, fieldnames=self.fields)
-      writer.writeheader()
-      writer.writerows(self.rows)
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=self.fields)
+    writer.writeheader()
+    writer.writerows(self.rows)
+    _atomic_write(self.csv_path, out.getvalue())
 
   def advance(self, steps: int, steps_per_s: float) -> None:
     postfix = {"sps": f"{steps_per_s:.0f}"}
     if "eval/episode_return" in self.last_eval:
-      postfix["return"] = f"{self.last_eval['eval/episode_return']:.1f}"
+      postfix["return"] = f"{float(self.last_eval['eval/episode_return']):.1f}"
     if "eval/success" in self.last_eval:
-      postfix["success"] = f"{self.last_eval['eval/success']:.2f}"
+      postfix["success"] = f"{float(self.last_eval['eval/success']):.2f}"
     self.bar.set_postfix(postfix, refresh=False)
     self.bar.update(steps)
+
+  def flush(self) -> None:
+    self.tb.flush()
 
   def close(self) -> None:
     self.bar.close()

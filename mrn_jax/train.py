@@ -8,11 +8,23 @@ is chosen inside the scan by ``lax.switch`` on the step count (seed: none;
 PEBBLE's unsupervised phase: state-entropy SAC; then SAC on the buffer's
 reward, or MRN's bilevel step every ``num_meta_steps``), so one program is
 compiled per run.
+
+``train`` is built to be trusted unattended: every key is a function of
+(seed, step) or lives in the checkpointed state, so a run killed at any
+moment and relaunched on its workdir ends bit-identical to an uninterrupted
+one; a NaN/Inf in a chunk's metrics or parameter norms stops it before the
+bad state is saved; SIGINT/SIGTERM checkpoint at the next chunk boundary;
+a watchdog thread (:mod:`mrn_jax.watchdog`) dumps all stacks and exits when a
+chunk, evaluation or feedback session stalls.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import signal
+import sys
+import threading
 import time
 from typing import Any, Callable
 
@@ -20,6 +32,7 @@ import flax
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from mrn_jax import config as config_lib
 from mrn_jax import envs, evaluation, replay
@@ -79,9 +92,16 @@ def switch_with_metrics(index, branches, *operands):
 
 def present_mean(metrics, present):
   """Means of stacked per-iteration metrics over the iterations that
-  produced them."""
+  produced them (0 where none did; see :data:`PRESENT_KEY`)."""
   return {k: (v * present[k]).sum() / jnp.maximum(present[k].sum(), 1.0)
           for k, v in metrics.items()}
+
+
+# A chunk's metrics dict holds, under this key, how many iterations produced
+# each metric of ``switch_with_metrics``; ``_host`` drops those with 0, so a
+# metric the chunk did not produce is left empty in metrics.csv and absent
+# from TensorBoard instead of logged as 0.
+PRESENT_KEY = "_present"
 
 
 class Trainer:
@@ -220,27 +240,152 @@ class Trainer:
   def _chunk(self, ts: TrainState):
     ts, (metrics, present, updated) = jax.lax.scan(
         self._iteration, ts, None, length=self.iterations_per_chunk)
+    counts = {k: p.sum() for k, p in present.items()}
     metrics = present_mean(metrics, present)
     if "meta/outer_loss" in present:
-      metrics["meta/steps"] = present["meta/outer_loss"].sum()
+      metrics["meta/steps"] = counts["meta/outer_loss"]
     metrics["training/updates_fraction"] = updated.mean()
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
     if ts.pbrl is not None:
       metrics.update(self.pbrl.chunk_metrics(ts))
+    # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
+    metrics["health/actor_param_norm"] = optax.tree.norm(ts.sac.actor_params)
+    metrics["health/critic_param_norm"] = optax.tree.norm(
+        ts.sac.critic_params)
+    metrics["health/target_critic_param_norm"] = optax.tree.norm(
+        ts.sac.target_critic_params)
+    if ts.pbrl is not None:
+      metrics["health/reward_param_norm"] = optax.tree.norm(
+          ts.pbrl.reward.params)
+    metrics[PRESENT_KEY] = counts
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------
   def run_eval(self, ts: TrainState, key) -> dict:
+    """Evaluation with ``key``; :func:`eval_key` gives the key of a step."""
     return self.evaluate(ts.sac.actor_params, key)
 
 
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def eval_key(seed: int, step: int) -> jax.Array:
+  """The key of the evaluation at ``step``: a pure function of (seed, step),
+  so a resumed run evaluates exactly like an uninterrupted one."""
+  return jax.random.fold_in(jax.random.PRNGKey(seed + EVAL_SEED_OFFSET), step)
+
+
 def _host(metrics) -> dict:
-  return {k: float(v) for k, v in jax.device_get(metrics).items()}
+  """Host floats of a metrics dict, without the metrics no iteration of the
+  chunk produced (:data:`PRESENT_KEY`)."""
+  metrics = dict(jax.device_get(metrics))
+  counts = metrics.pop(PRESENT_KEY, {})
+  return {k: float(v) for k, v in metrics.items()
+          if float(counts.get(k, 1)) > 0}
+
+
+class NonFiniteError(RuntimeError):
+  """A NaN/Inf in a chunk's metrics or parameter norms; the run stopped
+  without checkpointing the bad state."""
+
+
+class Interrupted(Exception):
+  """SIGINT/SIGTERM: a checkpoint was written at a chunk boundary."""
+
+  def __init__(self, signum: int, step: int, checkpoint_dir: str):
+    self.signum, self.step = signum, step
+    name = signal.Signals(signum).name
+    saved = (f"checkpoint saved in {checkpoint_dir}" if step else
+             "nothing trained yet, nothing saved")
+    super().__init__(f"{name}: stopped at step {step}, {saved}; relaunch "
+                     "the same command to resume")
+
+
+class _StopSignals:
+  """Turns the first SIGINT/SIGTERM into a flag the loop reads at the next
+  chunk boundary; a second one stops at once (the default action)."""
+
+  SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+  def __init__(self):
+    self.received: int | None = None
+    self._old: dict = {}
+
+  def __enter__(self):
+    if threading.current_thread() is threading.main_thread():
+      for sig in self.SIGNALS:
+        self._old[sig] = signal.signal(sig, self._handle)
+    return self
+
+  def _handle(self, signum, frame):
+    del frame
+    if self.received is not None:
+      self.__exit__()
+      if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+      os.kill(os.getpid(), signum)
+      return
+    self.received = signum
+    print(f"\n{signal.Signals(signum).name} received: stopping at the next "
+          "chunk boundary with a checkpoint (send it again to stop now)",
+          file=sys.stderr, flush=True)
+
+  def __exit__(self, *exc):
+    for sig, old in self._old.items():
+      signal.signal(sig, old)
+    self._old = {}
+
+
+def _say(message: str, **kwargs) -> None:
+  print(message, flush=True, **kwargs)
+
+
+def _non_finite(metrics: dict) -> list[str]:
+  """``name=value`` of the non-finite metrics, losses before param norms."""
+  bad = [k for k in metrics
+         if k != "training/steps_per_s" and not math.isfinite(metrics[k])]
+  return [f"{k}={metrics[k]}"
+          for k in sorted(bad, key=lambda k: (k.startswith("health/"), k))]
+
+
+def _chunk_kind(config, step: int) -> str:
+  """The watchdog's kind of the chunk starting at ``step`` (its phase), so a
+  slow update chunk is not measured against fast seed-phase ones."""
+  end = step + config.log_frequency
+  if end <= config.num_seed_steps:
+    return "chunk:seed"
+  if (config_lib.is_pbrl(config) and
+      end <= config.num_seed_steps + config.unsup.num_unsup_steps):
+    return "chunk:unsup"
+  return "chunk:update"
+
+
+def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
+  """Compiles the run's programs ahead of time, saying so, and installs the
+  compiled executables on ``trainer``."""
+  config = trainer.config
+  key = eval_key(config.seed, 0)
+  programs = [("train chunk", "train_chunk", trainer, (ts,)),
+              ("evaluation", "evaluate", trainer, (ts.sac.actor_params, key))]
+  if trainer.pbrl is not None and step < config.num_train_steps:
+    programs.append(("feedback session", "feedback", trainer.pbrl,
+                     (ts, key, jnp.asarray(True))))
+  names = ", ".join(p[0] for p in programs)
+  _say(f"compiling {len(programs)} programs ({names})…", end="")
+  start = time.perf_counter()
+  with watchdog.watch("compile", step, f"compiling {names}"):
+    for _, attr, owner, args in programs:
+      setattr(owner, attr, getattr(owner, attr).lower(*args).compile())
+  _say(f" done in {time.perf_counter() - start:.1f} s")
 
 
 def train(config, workdir: str, *, progress_bar=None,
           on_log: Callable | None = None) -> dict:
   """Runs a whole experiment and writes its run directory.
+
+  A relaunch on the same workdir resumes from the last readable checkpoint
+  and ends bit-identical to an uninterrupted run (every key is a function of
+  the seed and the step, or lives in the checkpointed state).
 
   Args:
     config: an experiment config (``experiments/configs/*.py``).
@@ -250,41 +395,86 @@ def train(config, workdir: str, *, progress_bar=None,
 
   Returns:
     The last logged metrics (with the final evaluation).
-  """
-  from mrn_jax import checkpoint, logger as logger_lib
 
+  Raises:
+    config.ConfigError, logger.RunDirError, checkpoint.CheckpointError: bad
+      input, before anything is compiled or written.
+    NonFiniteError: a NaN/Inf; the last good checkpoint is kept.
+    Interrupted: SIGINT/SIGTERM, after writing a checkpoint.
+  """
+  from mrn_jax import checkpoint, logger as logger_lib, watchdog as wd_lib
+
+  config_lib.validate(config)
+  logger_lib.check_workdir(workdir, config)
   trainer = Trainer(config)
   bar = config.progress_bar if progress_bar is None else progress_bar
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   ts = trainer.init_state(jax.random.PRNGKey(config.seed))
-  eval_key = jax.random.PRNGKey(config.seed + 1_000_003)
   restored = ckpt.restore_latest(ts)
   if restored is not None:
     ts = restored
   step = int(ts.env_steps)
-  log = logger_lib.RunLogger(workdir, config, config.num_train_steps, bar,
-                             resume_step=step if restored is not None else None)
-  eval_key = jax.random.fold_in(eval_key, step)
-  last = {}
-  if step == 0:
-    last = _host(trainer.run_eval(ts, eval_key))
-    log.write(0, last)
+  if restored is not None:
+    _say(f"resuming from the checkpoint at step {step} "
+         f"({ckpt.directory}/{ckpt.restored_step})")
+    if step > config.num_train_steps:
+      raise logger_lib.RunDirError(
+          f"workdir {workdir} holds a run at step {step}, past "
+          f"num_train_steps={config.num_train_steps}")
+  watchdog = wd_lib.Watchdog(workdir, config.get("watchdog_factor", 20.0),
+                             config.get("watchdog_min_s", 600.0))
+  log = None
+  stop = _StopSignals().__enter__()  # a signal while compiling waits too
   try:
+    complete = restored is not None and step == config.num_train_steps
+    if not complete:
+      _compile(trainer, ts, step, watchdog)
+    log = logger_lib.RunLogger(
+        workdir, config, config.num_train_steps, bar,
+        resume_step=step if restored is not None else None)
+    watchdog.on_fire.append(log.flush)
+    last = {k: float(v) for k, v in (log.rows[-1] if log.rows else {}).items()
+            if k != "step" and v != ""}
+    if complete:
+      _say(f"the run in {workdir} is complete ({step} steps)")
+      return last
+    if restored is None:
+      with watchdog.watch("eval", 0, "evaluation at step 0"):
+        last = _host(trainer.run_eval(ts, eval_key(config.seed, 0)))
+      log.write(0, last)
     while step < config.num_train_steps:
+      if stop.received is not None:
+        if step > 0:
+          ckpt.save(step, ts)
+        raise Interrupted(stop.received, step, ckpt.directory)
       extra = {}
       if trainer.pbrl is not None:
-        ts, extra = trainer.pbrl.before_chunk(ts, step)
+        with watchdog.watch("feedback", step,
+                            f"feedback session at step {step}"):
+          ts, extra = trainer.pbrl.before_chunk(ts, step)
       start = time.perf_counter()
-      ts, metrics = trainer.train_chunk(ts)
-      metrics = _host(metrics)
+      end = step + config.log_frequency
+      with watchdog.watch(_chunk_kind(config, step), step,
+                          f"train chunk of steps {step}-{end}"):
+        ts, metrics = trainer.train_chunk(ts)
+        metrics = _host(metrics)
       elapsed = time.perf_counter() - start
-      step += config.log_frequency
+      first, step = step, end
       metrics["training/steps_per_s"] = config.log_frequency / elapsed
       metrics.update(extra)
       if step % config.eval_frequency == 0 or step == config.num_train_steps:
-        eval_key, k = jax.random.split(eval_key)
-        metrics.update(_host(trainer.run_eval(ts, k)))
+        with watchdog.watch("eval", step, f"evaluation at step {step}"):
+          metrics.update(_host(trainer.run_eval(
+              ts, eval_key(config.seed, step))))
       log.write(step, metrics)
+      bad = _non_finite(metrics)
+      if bad:
+        good = ckpt.steps()
+        raise NonFiniteError(
+            f"non-finite values in steps {first}-{step}: "
+            + ", ".join(bad[:6]) + ("" if len(bad) <= 6 else ", ...")
+            + "; stopped without saving this state; last good checkpoint: "
+            + (f"step {good[-1]} in {ckpt.directory}" if good else "none"))
       log.advance(config.log_frequency, metrics["training/steps_per_s"])
       last = metrics
       if on_log is not None:
@@ -292,7 +482,10 @@ def train(config, workdir: str, *, progress_bar=None,
       if (config.checkpoint_frequency and
           step % config.checkpoint_frequency == 0):
         ckpt.save(step, ts)
+    ckpt.save(step, ts)
   finally:
-    log.close()
-  ckpt.save(step, ts)
+    stop.__exit__()
+    watchdog.stop()
+    if log is not None:
+      log.close()
   return last

@@ -62,3 +62,22 @@ def test_cli_rejects_bad_config_before_compiling():
              "--config.batch_size=-3", timeout=120)
   assert out.returncode != 0
   assert "config.batch_size" in out.stderr
+
+
+def test_cli_bad_inputs_fail_in_one_line_before_compiling(tmp_path):
+  blocker = tmp_path / "file"
+  blocker.write_text("x")
+  cases = [
+      (["--config", "experiments/configs/nope.py:tiny"], "nope.py"),
+      (["--config", "experiments/configs/sac.py:tiny", "--config.foo=1"],
+       "unknown config field 'foo' in --config.foo=1"),
+      (["--config", "experiments/configs/sac.py:tiny", "--workdir",
+        str(blocker)], "is not a directory"),
+  ]
+  for args, expected in cases:
+    out = _cli(*args, "--compilation_cache=", timeout=120)
+    assert out.returncode == 2, (args, out.stderr[-2000:])
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), out.stderr
+    assert expected in lines[0], lines[0]
+  assert os.listdir(tmp_path) == ["file"]  # nothing written
