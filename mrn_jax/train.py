@@ -143,7 +143,7 @@ class Trainer:
     sac_key, env_key, pbrl_key, key = jax.random.split(key, 4)
     n = self.config.num_envs
     ts = TrainState(
-        sac=self.sac.init(sac_key),
+        sac=jax.jit(self.sac.init)(sac_key),  # one compile, not op by op
         buffer=replay.init(self.capacity, self.obs_size, self.action_size),
         env_state=jax.jit(self.env.reset)(env_key),
         key=key,

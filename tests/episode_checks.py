@@ -63,8 +63,10 @@ def assert_episode_boundaries(record, episode_length: int):
                                        done.shape), err_msg="step counter")
   obs, fresh, last = record["obs"], record["fresh_obs"], record["terminal_obs"]
   assert np.isfinite(obs).all() and np.isfinite(record["reward"]).all()
-  # After a boundary: the observation is the fresh reset's, and the episode's
-  # last observation is kept for the buffer; elsewhere they coincide.
-  np.testing.assert_allclose(obs[ends], fresh[ends], rtol=1e-5, atol=1e-5)
+  # After a boundary: the observation is the fresh reset's (up to rounding:
+  # XLA fuses the reset inside the auto-reset differently, and cheetah's
+  # reset runs physics), and the episode's last observation is kept for the
+  # buffer; elsewhere they coincide.
+  np.testing.assert_allclose(obs[ends], fresh[ends], rtol=1e-3, atol=1e-4)
   np.testing.assert_array_equal(last[~ends], obs[~ends])
   assert not np.allclose(last[ends], obs[ends])
