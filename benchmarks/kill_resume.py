@@ -6,7 +6,7 @@ Each kill waits for a new metrics row of the current launch (so every launch
 makes progress), then a random 0-1.2 chunk intervals, so kills land inside
 chunks, evaluations, feedback sessions and checkpoint saves alike.
 
-  python benchmarks/kill_resume.py --kills 10 --out /tmp/kill_resume \
+  python benchmarks/kill_resume.py --kills 10 --out runs/kill_resume \
       --config experiments/configs/mrn.py:tiny
 
 Prints one line per kill and a verdict, writes ``<out>/result.json``; exits 1
@@ -78,9 +78,12 @@ def main():
       "eval_frequency=1000"], help="config overrides, field=value")
   p.add_argument("--kills", type=int, default=10)
   p.add_argument("--seed", type=int, default=0, help="of the kill times")
-  p.add_argument("--out", default="/tmp/kill_resume")
-  p.add_argument("--cache", default="/tmp/kill_resume_cache")
+  p.add_argument("--out", default="runs/kill_resume")
+  p.add_argument("--cache", default="runs/kill_resume_cache")
   args = p.parse_args()
+  # The runs are launched from the repository root: make both paths absolute
+  # from where this command runs.
+  args.out, args.cache = os.path.abspath(args.out), os.path.abspath(args.cache)
   rng = random.Random(args.seed)
   shutil.rmtree(args.out, ignore_errors=True)
   os.makedirs(args.out)
