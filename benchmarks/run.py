@@ -90,11 +90,12 @@ SIZES = {"dmc": dict(obs=24, act=6, hidden=(1024, 1024), batch=1024),
          "metaworld": dict(obs=39, act=4, hidden=(256, 256, 256), batch=512)}
 
 
-def _update_problem(size):
+def _update_problem(size, matmul_dtype="float32"):
   from mrn_jax import reward
   from mrn_jax.rl import sac as sac_lib
   s = SIZES[size]
-  agent = sac_lib.make_sac(s["obs"], s["act"], hidden_sizes=s["hidden"])
+  agent = sac_lib.make_sac(s["obs"], s["act"], hidden_sizes=s["hidden"],
+                           matmul_dtype=matmul_dtype)
   state = agent.init(jax.random.PRNGKey(0))
   k = jax.random.split(jax.random.PRNGKey(1), 4)
   b = s["batch"]
@@ -108,13 +109,31 @@ def _update_problem(size):
   return agent, state, batch, learner
 
 
-def bench_updates(results, repeats):
+def meta_problem(size):
+  """MRN's meta step at ``size``, jitted, and its arguments: 10 labelled
+  pairs, the update problem's batch and bootstrap (closed over)."""
   from mrn_jax import meta, reward
+  agent, state, batch, learner = _update_problem(size)
+  key = jax.random.PRNGKey(3)
+  optimizer = reward.make_reward_optimizer(3e-4)
+  prefs = meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
+                               batch.next_obs[:10], batch.action[10:20],
+                               jnp.ones(10))
+  boot = agent.bootstrap(state, batch.next_obs, batch.discount, key)
+  meta_batch = meta.MetaBatch(batch.obs, batch.action, boot)
+  step = jax.jit(lambda rp, ro, cp: meta.meta_update(
+      rp, ro, cp, meta_batch, prefs, reward_apply=reward.mean_reward,
+      critic_apply=agent.critic_apply, reward_optimizer=optimizer,
+      inner_lr=5e-4))
+  return step, (learner.params, learner.opt_state, state.critic_params)
+
+
+def bench_updates(results, repeats):
   rate = matmul_rate(repeats)
   results["matmul_gflops"] = rate / 1e9
   print(f"  matmul floor: {rate / 1e9:.1f} GFLOP/s (f32, 1024²)")
   for size in SIZES:
-    agent, state, batch, learner = _update_problem(size)
+    agent, state, batch, _ = _update_problem(size)
     update = jax.jit(agent.update)
     critic_step = jax.jit(agent.critic_step)
     key = jax.random.PRNGKey(3)
@@ -135,17 +154,7 @@ def bench_updates(results, repeats):
           f"ratio {t_update / floor:.2f}", flush=True)
 
     # MRN's meta step (pseudo-step + outer grad + Adam) vs one critic step.
-    optimizer = reward.make_reward_optimizer(3e-4)
-    prefs = meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
-                                 batch.next_obs[:10], batch.action[10:20],
-                                 jnp.ones(10))
-    boot = agent.bootstrap(state, batch.next_obs, batch.discount, key)
-    meta_batch = meta.MetaBatch(batch.obs, batch.action, boot)
-    step = jax.jit(lambda rp, ro, cp: meta.meta_update(
-        rp, ro, cp, meta_batch, prefs, reward_apply=reward.mean_reward,
-        critic_apply=agent.critic_apply, reward_optimizer=optimizer,
-        inner_lr=5e-4))
-    args = (learner.params, learner.opt_state, state.critic_params)
+    step, args = meta_problem(size)
     jax.block_until_ready(step(*args))
     t_meta = median_time(lambda: jax.block_until_ready(step(*args)), repeats)
     results[f"meta_update_ms/{size}"] = 1e3 * t_meta
@@ -156,95 +165,9 @@ def bench_updates(results, repeats):
 
 
 # -- end to end --------------------------------------------------------------
-def train_configs():
-  """(name, config) pairs timed end to end; same task and sizes for all."""
-  from experiments.configs import mrn, pebble, sac
-  out = []
-  for name, module in (("sac", sac), ("pebble", pebble), ("mrn", mrn)):
-    c = module.get_config("walker_walk")
-    c.sac.hidden_dim, c.sac.hidden_depth, c.batch_size = 256, 2, 256
-    c.log_frequency = 1000  # one chunk = N = 1000 steps: one bilevel step
-    c.num_train_steps = 1_000_000  # the paper's replay capacity
-    c.num_seed_steps = 500
-    c.unsup.num_unsup_steps = 500
-    c.eval_frequency = c.num_train_steps
-    c.progress_bar = False
-    out.append((f"{name}/walker_walk_256x2", c))
-  return out
-
-
-STORED = 100_000  # transitions in the buffer while timing (relabel cost)
-
-
-def _steady_state(trainer, config):
-  """A train state past the seed/unsup phases and the first feedback, with
-  ``STORED`` transitions counted in the buffer; and the compiled chunk."""
-  ts = trainer.init_state(jax.random.PRNGKey(0))
-  start = time.perf_counter()
-  compiled = trainer.train_chunk.lower(ts).compile()
-  compile_s = time.perf_counter() - start
-  step = 0
-  while step <= config.num_seed_steps + config.unsup.num_unsup_steps:
-    if trainer.pbrl is not None:
-      ts, _ = trainer.pbrl.before_chunk(ts, step)
-    ts, _ = compiled(ts)
-    step += config.log_frequency
-  ts = ts.replace(buffer=ts.buffer.replace(
-      size=jnp.maximum(ts.buffer.size, STORED)))
-  return ts, compiled, compile_s
-
-
 def bench_train(results, quick: bool, repeats: int):
-  """Steady-state steps/s of SAC, PEBBLE and MRN, timed round-robin.
-
-  Each algorithm is past its seed/unsup phases and first feedback, with
-  ``STORED`` transitions in the buffer, so MRN's chunk holds one bilevel step
-  and one relabel of that many transitions. The chunks of the three are timed
-  in turn, ``repeats`` rounds, so a change of machine load hits all three
-  alike; the median per algorithm is reported. A PbRL step also pays its
-  share of the feedback sessions (one per ``num_interact`` steps: query
-  selection, teacher, reward training, relabel), timed the same way and added
-  as ``session time × log_frequency / num_interact``.
-  """
-  from mrn_jax import train
-  runs = {}
-  for name, config in train_configs():
-    trainer = train.Trainer(config)
-    ts, compiled, compile_s = _steady_state(trainer, config)
-    results[f"compile_s/{name}"] = compile_s
-    runs[name] = [trainer, config, ts, compiled, [], []]
-    print(f"  train {name:28s}: compiled in {compile_s:.1f} s", flush=True)
-  rounds = 2 if quick else repeats
-  for r in range(rounds):
-    for name, run in runs.items():
-      trainer, config, ts, compiled, times, sessions = run
-      start = time.perf_counter()
-      ts, metrics = compiled(ts)
-      jax.block_until_ready(metrics)
-      times.append(time.perf_counter() - start)
-      if trainer.pbrl is not None:
-        key = jax.random.PRNGKey(r)
-        start = time.perf_counter()
-        ts, metrics = trainer.pbrl.feedback(ts, key, jnp.asarray(False))
-        jax.block_until_ready(metrics)
-        sessions.append(time.perf_counter() - start)
-      run[2] = ts
-  for name, (trainer, config, _, _, times, sessions) in runs.items():
-    seconds = statistics.median(times)
-    if sessions:
-      # The first timed session includes its compile: drop it when possible.
-      session_s = statistics.median(sessions[1:] or sessions)
-      results[f"feedback_session_s/{name}"] = session_s
-      seconds += session_s * config.log_frequency / config.reward.num_interact
-    sps = config.log_frequency / seconds
-    results[f"train_steps_per_s/{name}"] = sps
-    print(f"  train {name:28s}: {sps:8.1f} steps/s "
-          f"(median of {len(times)} chunks)", flush=True)
-  base = results.get("train_steps_per_s/sac/walker_walk_256x2")
-  for algo in ("pebble", "mrn"):
-    key = f"train_steps_per_s/{algo}/walker_walk_256x2"
-    if base and key in results:
-      results[f"train_speed_vs_sac/{algo}"] = results[key] / base
+  import train_speed  # benchmarks/train_speed.py, beside this script
+  train_speed.bench_train(results, rounds=2 if quick else repeats)
 
 
 def bench_reward_parts(results, quick: bool):

@@ -12,6 +12,7 @@ from mrn_jax.envs import registry
 
 ALGOS = ("sac", "pebble", "mrn")
 FEED_TYPES = {0: "uniform", 1: "disagreement", 2: "entropy"}
+MATMUL_DTYPES = ("float32", "bfloat16")
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
 
 
@@ -88,6 +89,9 @@ def validate(config) -> None:
   for field in ("actor_lr", "critic_lr", "alpha_lr", "init_temperature"):
     _check(math.isfinite(config.sac[field]) and config.sac[field] > 0,
            f"sac.{field}", f"must be finite and > 0, got {config.sac[field]}")
+  matmul_dtype = config.sac.get("matmul_dtype", "float32")
+  _check(matmul_dtype in MATMUL_DTYPES, "sac.matmul_dtype",
+         f"unknown dtype {matmul_dtype!r}; valid: {', '.join(MATMUL_DTYPES)}")
   if is_pbrl(config):
     _validate_pbrl(config, task_config)
 

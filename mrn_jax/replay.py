@@ -99,25 +99,22 @@ def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096
             ) -> ReplayBuffer:
   """Recomputes ``buffer.reward`` with ``reward_fn(obs, action) -> (n,)``.
 
-  Runs in chunks (``lax.map``) so memory stays bounded, and skips the chunks
-  that lie wholly beyond ``size`` (under ``lax.cond``), so the cost grows
-  with the stored transitions, not the capacity.
+  Runs ``ceil(size / chunk_size)`` chunks in a ``fori_loop`` of dynamic
+  slices, so memory stays bounded and the cost grows with the stored
+  transitions, not the capacity (no copy of the buffer either). The last
+  chunk is moved back to end at the capacity when it would run past it; it
+  then recomputes a few entries, to the same values.
   """
   capacity = buffer.capacity
   chunk = min(chunk_size, capacity)
-  num_chunks = -(-capacity // chunk)
-  pad = num_chunks * chunk - capacity
 
-  def padded(x):
-    return jnp.pad(x, [(0, pad)] + [(0, 0)] * (x.ndim - 1)).reshape(
-        (num_chunks, chunk) + x.shape[1:])
+  def one(i, rewards):
+    start = jnp.minimum(i * chunk, capacity - chunk)
+    obs = jax.lax.dynamic_slice_in_dim(buffer.obs, start, chunk)
+    action = jax.lax.dynamic_slice_in_dim(buffer.action, start, chunk)
+    new = reward_fn(obs, action).astype(rewards.dtype)
+    return jax.lax.dynamic_update_slice_in_dim(rewards, new, start, 0)
 
-  def one(args):
-    start, obs, action, old = args
-    return jax.lax.cond(start < buffer.size, lambda: reward_fn(obs, action),
-                        lambda: old)
-
-  starts = jnp.arange(num_chunks) * chunk
-  rewards = jax.lax.map(one, (starts, padded(buffer.obs),
-                              padded(buffer.action), padded(buffer.reward)))
-  return buffer.replace(reward=rewards.reshape(-1)[:capacity])
+  num_chunks = (buffer.size + chunk - 1) // chunk
+  return buffer.replace(
+      reward=jax.lax.fori_loop(0, num_chunks, one, buffer.reward))

@@ -127,7 +127,8 @@ class Trainer:
         init_temperature=s.init_temperature, discount=s.discount, tau=s.tau,
         target_update_period=s.target_update_period,
         actor_update_period=s.actor_update_period, log_std_min=s.log_std_min,
-        log_std_max=s.log_std_max))
+        log_std_max=s.log_std_max,
+        matmul_dtype=s.get("matmul_dtype", "float32")))
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
     self.evaluate = jax.jit(evaluation.make_evaluator(

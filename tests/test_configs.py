@@ -60,6 +60,7 @@ def test_every_field_is_commented():
     ("reward.feed_type", 7, "config.reward.feed_type: unknown feed_type 7"),
     ("reward.teacher", "sloppy", "config.reward.teacher: unknown teacher"),
     ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
+    ("sac.matmul_dtype", "float16", "config.sac.matmul_dtype: unknown dtype"),
 ])
 def test_bad_values_name_the_field(field, value, match):
   config = _load("mrn", "tiny")

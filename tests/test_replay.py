@@ -41,7 +41,7 @@ def test_sample_reads_only_valid_entries_and_discounts():
 def test_relabel_overwrites_reward_in_chunks():
   buffer = _fill(replay.init(10, 1, 1), 0, 10)
   relabelled = replay.relabel(buffer, lambda o, a: 2.0 * o[:, 0] + a[:, 0],
-                              chunk_size=4)  # 3 chunks, the last padded
+                              chunk_size=4)  # 3 chunks, the last moved back to end at 10
   np.testing.assert_allclose(relabelled.reward, 3.0 * np.arange(10))
   np.testing.assert_array_equal(relabelled.true_reward, buffer.true_reward)
 

@@ -171,3 +171,31 @@ def test_target_update_period(tiny):
           jax.tree.leaves(s2.critic_params)[0])
   t0 = jax.tree.leaves(s1.target_critic_params)[0]
   np.testing.assert_allclose(t, 0.995 * t0 + 0.005 * p, rtol=1e-5, atol=1e-7)
+
+
+def test_bf16_matmuls_round_inputs_and_weights_and_accumulate_in_f32():
+  layer = networks.dense(3, networks._ORTHOGONAL, jnp.bfloat16)
+  x = jnp.array([[1.0 + 2.0**-10, -2.0, 0.5]])  # 1 + 2⁻¹⁰ rounds to 1 in bf16
+  params = layer.init(jax.random.PRNGKey(0), x)
+  kernel = np.asarray(params["params"]["kernel"])
+  assert params["params"]["kernel"].dtype == jnp.float32  # stored in f32
+  out = layer.apply(params, x)
+  assert out.dtype == jnp.float32
+  rounded = lambda a: np.asarray(jnp.asarray(a).astype(jnp.bfloat16),
+                                 np.float32)
+  np.testing.assert_allclose(out, rounded(x) @ rounded(kernel), rtol=1e-6)
+  assert not np.allclose(out, np.asarray(x) @ kernel, rtol=1e-6, atol=0)
+
+
+def test_bf16_critic_is_the_f32_critic_within_bf16_rounding():
+  f32 = sac_lib.make_sac(obs_size=4, action_size=2, hidden_sizes=(64, 64))
+  bf16 = sac_lib.make_sac(obs_size=4, action_size=2, hidden_sizes=(64, 64),
+                          matmul_dtype="bfloat16")
+  state = f32.init(jax.random.PRNGKey(0))  # same params for both
+  obs = jax.random.normal(jax.random.PRNGKey(1), (128, 4))
+  action = jax.random.uniform(jax.random.PRNGKey(2), (128, 2), minval=-1)
+  q32 = f32.critic_apply(state.critic_params, obs, action)
+  q16 = bf16.critic_apply(state.critic_params, obs, action)
+  assert q16.dtype == jnp.float32
+  error = np.abs(np.asarray(q16 - q32)).max() / np.abs(np.asarray(q32)).max()
+  assert 0 < error < 0.02

@@ -9,7 +9,8 @@ can deadlock jaxlib 0.10.2's CPU thread pool).
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+import functools
+from typing import Any, Callable, Sequence
 
 import flax.linen as nn
 import jax
@@ -20,18 +21,30 @@ from mrn_jax.rl import orthogonal
 _ORTHOGONAL = orthogonal.orthogonal()
 
 
+def dense(size: int, kernel_init: Callable, matmul_dtype: Any = None):
+  """A float32 dense layer; with ``matmul_dtype`` (e.g. ``jnp.bfloat16``) its
+  matmul reads inputs and weights in that dtype and accumulates and returns
+  float32 (the parameters stay float32)."""
+  if matmul_dtype is None:
+    return nn.Dense(size, kernel_init=kernel_init)
+  return nn.Dense(size, kernel_init=kernel_init, dtype=matmul_dtype,
+                  dot_general=functools.partial(
+                      jax.lax.dot_general, preferred_element_type=jnp.float32))
+
+
 class MLP(nn.Module):
   """ReLU MLP with orthogonal weights; the last layer is linear."""
 
   hidden_sizes: Sequence[int]
   output_size: int
   kernel_init: Callable = _ORTHOGONAL
+  matmul_dtype: Any = None  # see :func:`dense`
 
   @nn.compact
   def __call__(self, x):
     for size in self.hidden_sizes:
-      x = nn.relu(nn.Dense(size, kernel_init=self.kernel_init)(x))
-    return nn.Dense(self.output_size, kernel_init=self.kernel_init)(x)
+      x = nn.relu(dense(size, self.kernel_init, self.matmul_dtype)(x))
+    return dense(self.output_size, self.kernel_init, self.matmul_dtype)(x)
 
 
 class Actor(nn.Module):
@@ -41,10 +54,12 @@ class Actor(nn.Module):
   action_size: int
   log_std_min: float = -5.0
   log_std_max: float = 2.0
+  matmul_dtype: Any = None  # see :func:`dense`
 
   @nn.compact
   def __call__(self, obs):
-    out = MLP(self.hidden_sizes, 2 * self.action_size)(obs)
+    out = MLP(self.hidden_sizes, 2 * self.action_size,
+              matmul_dtype=self.matmul_dtype)(obs)
     mean, log_std = jnp.split(out, 2, axis=-1)
     log_std = jnp.tanh(log_std)
     log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (
@@ -58,6 +73,7 @@ class Critic(nn.Module):
   hidden_sizes: Sequence[int]
   num_critics: int = 2
   kernel_init: Callable = _ORTHOGONAL
+  matmul_dtype: Any = None  # see :func:`dense`
 
   @nn.compact
   def __call__(self, obs, action):
@@ -65,7 +81,8 @@ class Critic(nn.Module):
         MLP, variable_axes={"params": 0}, split_rngs={"params": True},
         in_axes=None, out_axes=0, axis_size=self.num_critics)
     x = jnp.concatenate([obs, action], axis=-1)
-    return heads(self.hidden_sizes, 1, self.kernel_init)(x)[..., 0]
+    return heads(self.hidden_sizes, 1, self.kernel_init,
+                 self.matmul_dtype)(x)[..., 0]
 
 
 def sample_tanh_gaussian(key, mean, log_std):

@@ -60,6 +60,7 @@ class SACConfig:
   log_std_min: float = -5.0
   log_std_max: float = 2.0
   betas: tuple[float, float] = (0.9, 0.999)
+  matmul_dtype: str = "float32"  # 'bfloat16': bf16 matmuls, f32 accumulation
 
 
 @flax.struct.dataclass
@@ -81,9 +82,13 @@ class SAC:
 
   def __init__(self, config: SACConfig):
     self.config = config
+    matmul_dtype = {"float32": None, "bfloat16": jnp.bfloat16}[
+        config.matmul_dtype]
     self.actor = networks.Actor(config.hidden_sizes, config.action_size,
-                                config.log_std_min, config.log_std_max)
-    self.critic = networks.Critic(config.hidden_sizes, config.num_critics)
+                                config.log_std_min, config.log_std_max,
+                                matmul_dtype)
+    self.critic = networks.Critic(config.hidden_sizes, config.num_critics,
+                                  matmul_dtype=matmul_dtype)
     b1, b2 = config.betas
     self.actor_optimizer = optax.adam(config.actor_lr, b1=b1, b2=b2)
     self.critic_optimizer = optax.adam(config.critic_lr, b1=b1, b2=b2)
