@@ -167,7 +167,7 @@ def bench_updates(results, repeats):
 # -- end to end --------------------------------------------------------------
 def bench_train(results, quick: bool, repeats: int):
   import train_speed  # benchmarks/train_speed.py, beside this script
-  train_speed.bench_train(results, rounds=2 if quick else repeats)
+  train_speed.bench_train(results, rounds=2 if quick else 3)
 
 
 def bench_reward_parts(results, quick: bool):

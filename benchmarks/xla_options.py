@@ -28,6 +28,7 @@ matmul rate, and the best f32 rate any option reached in this run.
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -103,6 +104,33 @@ def _child(repeats: int) -> dict:
   return out
 
 
+def dot_forms(repeats: int, n: int = 1024) -> dict:
+  """GFLOP/s of the three dot forms of a dense layer's update, n³ each, in
+  f32 and bf16 (f32 accumulation), under the current ``XLA_FLAGS``: the
+  forward x·W, the weight gradient xᵀ·g and the input gradient g·Wᵀ."""
+  import jax
+  import jax.numpy as jnp
+  sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+  import run  # benchmarks/run.py: timing helpers
+  keys = jax.random.split(jax.random.PRNGKey(0), 2)
+  a, b = (jax.random.normal(k, (n, n)) for k in keys)
+  mm = functools.partial(jnp.matmul, preferred_element_type=jnp.float32)
+  forms = {"x·W": lambda x, y: mm(x, y),
+           "xᵀ·g (weight grad)": lambda x, y: mm(x.T, y),
+           "g·Wᵀ (input grad)": lambda x, y: mm(x, y.T)}
+  out = {}
+  for dtype in (jnp.float32, jnp.bfloat16):
+    x, y = a.astype(dtype), b.astype(dtype)
+    for name, form in forms.items():
+      f = jax.jit(form)
+      text = f.lower(x, y).compile().as_text()
+      jax.block_until_ready(f(x, y))
+      t = run.median_time(lambda: jax.block_until_ready(f(x, y)), repeats)
+      library = "ynn" if LIBRARY_MARKERS["ynn"] in text else "eigen"
+      out[f"{jnp.dtype(dtype).name} {name}"] = (2.0 * n**3 / t / 1e9, library)
+  return out
+
+
 def run_option(name: str, repeats: int) -> dict:
   env = dict(os.environ, XLA_FLAGS=OPTIONS[name])
   proc = subprocess.run(
@@ -159,8 +187,16 @@ def main(argv=None):
   parser.add_argument("--options", default=",".join(OPTIONS),
                       help="comma-separated subset of " + ",".join(OPTIONS))
   parser.add_argument("--out", default="", help="write the JSON here")
+  parser.add_argument("--dot_forms", action="store_true",
+                      help="only time the forward, weight-gradient and "
+                      "input-gradient dot forms under the current XLA_FLAGS")
   parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
   args = parser.parse_args(argv)
+  if args.dot_forms:
+    print("| dot (1024³) | GFLOP/s | run by |\n|---|---|---|")
+    for name, (rate, library) in dot_forms(args.repeats).items():
+      print(f"| {name} | {rate:.0f} | {library} |")
+    return 0
   if args.child:
     print(json.dumps(_child(args.repeats)))
     return 0

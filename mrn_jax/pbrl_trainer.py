@@ -29,6 +29,8 @@ import jax.numpy as jnp
 
 from mrn_jax import meta, pebble, replay, reward
 
+META_BRANCH = 3  # index of MRN's bilevel step in update_branches' switch
+
 
 @flax.struct.dataclass
 class PbRLState:
@@ -116,9 +118,22 @@ class PbRLPhases:
       labels_left = ts.pbrl.total_feedback < cfg.reward.max_feedback
       meta_now = (index == 2) & crosses & labels_left & (
           ts.pbrl.total_feedback > 0)
-      index = jnp.where(meta_now, 3, index)
+      index = jnp.where(meta_now, META_BRANCH, index)
       branches.append(self._meta_update)
     return branches, index
+
+  def after_update(self, ts, index):
+    """MRN: relabels the buffer with the new ψ where the bilevel step ran.
+
+    Outside the ``lax.switch`` of :meth:`update_branches` on purpose: a
+    branch that writes the buffer makes XLA copy its reward column (4 MB per
+    1M transitions) every iteration, bilevel step or not.
+    """
+    if not self.is_mrn:
+      return ts
+    return ts.replace(buffer=replay.relabel(
+        ts.buffer, self.reward_fn(ts.pbrl.reward.params),
+        active=index == META_BRANCH))
 
   def _unsup_update(self, ts, key):
     """``updates_per_step`` SAC updates on PEBBLE's normalised k-NN
@@ -147,13 +162,16 @@ class PbRLPhases:
   def _meta_update(self, ts, key):
     """MRN's bilevel step in place of the first of this iteration's
     ``updates_per_step`` updates; the others are ordinary SAC updates on the
-    new (relabelled) reward."""
+    new reward (computed on their batches: the buffer is relabelled after
+    the switch, :meth:`after_update`)."""
     bilevel_key, rest_key = jax.random.split(key)
     ts, metrics = self._bilevel_step(ts, bilevel_key)
     n = self.config.updates_per_step
     if n == 1:
       return ts, metrics
-    ts, rest = self.trainer.sac_updates(ts, rest_key, False, num_updates=n - 1)
+    ts, rest = self.trainer.sac_updates(
+        ts, rest_key, False, num_updates=n - 1,
+        reward_fn=self.reward_fn(ts.pbrl.reward.params))
     mean = {k: (metrics[k] + (n - 1) * v) / n for k, v in rest.items()}
     return ts, {**metrics, **mean}
 
@@ -183,10 +201,9 @@ class PbRLPhases:
     sac_state, sac_metrics = sac.critic_step(ts.sac, real, critic_key)
     sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
                                                sac_metrics)
-    buffer = replay.relabel(ts.buffer, self.reward_fn(params))
     pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
                                                   opt_state=opt_state))
-    ts = ts.replace(sac=sac_state, buffer=buffer, pbrl=pbrl)
+    ts = ts.replace(sac=sac_state, pbrl=pbrl)  # relabel: after_update
     return ts, {**sac_metrics, **metrics}
 
   def chunk_metrics(self, ts) -> dict:

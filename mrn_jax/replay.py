@@ -95,15 +95,19 @@ def sample(buffer: ReplayBuffer, key, batch_size: int, discount: float,
                 use_true_reward)
 
 
-def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096
-            ) -> ReplayBuffer:
+def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096,
+            active=True) -> ReplayBuffer:
   """Recomputes ``buffer.reward`` with ``reward_fn(obs, action) -> (n,)``.
 
   Runs ``ceil(size / chunk_size)`` chunks in a ``fori_loop`` of dynamic
   slices, so memory stays bounded and the cost grows with the stored
   transitions, not the capacity (no copy of the buffer either). The last
   chunk is moved back to end at the capacity when it would run past it; it
-  then recomputes a few entries, to the same values.
+  then recomputes a few entries, to the same values. With ``active``
+  (traced) false the loop runs no chunk: inside a ``lax.scan`` this is a
+  relabel "only where due" that keeps the buffer in place, where a
+  ``lax.cond`` or ``lax.switch`` branch that writes it makes XLA copy the
+  whole reward column every iteration.
   """
   capacity = buffer.capacity
   chunk = min(chunk_size, capacity)
@@ -115,6 +119,6 @@ def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096
     new = reward_fn(obs, action).astype(rewards.dtype)
     return jax.lax.dynamic_update_slice_in_dim(rewards, new, start, 0)
 
-  num_chunks = (buffer.size + chunk - 1) // chunk
+  num_chunks = jnp.where(active, (buffer.size + chunk - 1) // chunk, 0)
   return buffer.replace(
       reward=jax.lax.fori_loop(0, num_chunks, one, buffer.reward))

@@ -204,14 +204,19 @@ class Trainer:
         pbrl=pbrl)
 
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
-                  num_updates: int | None = None):
-    """``num_updates`` (default ``updates_per_step``) ordinary SAC updates."""
+                  num_updates: int | None = None,
+                  reward_fn: Callable | None = None):
+    """``num_updates`` (default ``updates_per_step``) ordinary SAC updates;
+    with ``reward_fn(obs, action)``, on that reward instead of the stored
+    one."""
     cfg = self.config
 
     def one(sac_state, k):
       sample_key, update_key = jax.random.split(k)
       batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                             cfg.sac.discount, use_true_reward)
+      if reward_fn is not None:
+        batch = batch._replace(reward=reward_fn(batch.obs, batch.action))
       return self.sac.update(sac_state, batch, update_key)
 
     keys = jax.random.split(key, num_updates or cfg.updates_per_step)
@@ -229,6 +234,8 @@ class Trainer:
     else:
       branches, index = self.pbrl.update_branches(ts)
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
+    if self.pbrl is not None:
+      ts = self.pbrl.after_update(ts, index)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
   def _iteration(self, ts: TrainState, _):

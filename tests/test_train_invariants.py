@@ -217,3 +217,23 @@ def test_evaluator_return_and_success_on_the_probe():
     np.testing.assert_allclose(metrics["eval/episode_return"], ret.mean(),
                                rtol=1e-5)
     assert float(metrics["eval/success"]) == success.mean() == succeeds
+
+
+def test_chunk_does_not_copy_the_reward_column_each_iteration(run):
+  """A switch branch that relabelled the buffer made XLA copy a (capacity,)
+  column in each of the four branches, so in every iteration, bilevel step
+  or not (MRN ran at 0.8× SAC's steps/s at 256×2). The relabel now runs
+  after the switch; the one copy left is inside the relabel's own loop,
+  whose carry is (chunk index, rewards, ...), and runs only where due."""
+  trainer = run[0]
+  ts = trainer.init_state(jax.random.PRNGKey(1))
+  text = trainer.train_chunk.lower(ts).compile().as_text()
+  column = f"f32[{trainer.capacity}]"
+  relabel_carry = f"(s32[], {column}, s32[], {column})"
+  computation, copies = "", []
+  for line in text.splitlines():
+    if line and not line.startswith(" ") and "{" in line:
+      computation = line  # the header of an HLO computation
+    elif f"= {column}{{0}} copy(" in line and relabel_carry not in computation:
+      copies.append(computation.split(" ")[0])
+  assert copies == []
