@@ -43,9 +43,9 @@ Rows:
   the meta step alone, less work than the official call: compare like with
   like in ``bilevel_full``.
 * ``bilevel_full``: the same official call against ours doing what it does:
-  ``meta_update`` then one SAC critic step and ``finish_update`` on the new
-  reward, with the bootstrap inside, as ``PbRLTrainer._bilevel_step`` does
-  (less its replay sample and the relabel). The buffer relabel that both
+  ``mrn_jax.pbrl_trainer.bilevel_sac_step``, the trainer's own bilevel step
+  (``meta_update``, then one SAC critic step and ``finish_update`` on the
+  new reward, bootstrap inside) less the trainer's replay sample. The buffer relabel that both
   training loops run after a bilevel step is not timed on either side.
 * ``matmul``: one 2048² f32 matmul in torch and in jax (ms; GFLOP/s shown).
 
@@ -103,7 +103,6 @@ import tempfile
 import types
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -468,39 +467,19 @@ def ours_meta(size):
   return (lambda: jax.block_until_ready(step(*args))), 1
 
 
-def _bilevel_full_step(agent, optimizer, inner_lr):
-  """meta_update, then one SAC step on the new reward (as
-  ``PbRLTrainer._bilevel_step``, less the replay sample and the relabel)."""
-  from mrn_jax import meta, reward  # pylint: disable=import-outside-toplevel
-
-  def step(reward_params, opt_state, sac_state, batch, prefs, key):
-    boot_key, critic_key, actor_key = jax.random.split(key, 3)
-    boot = agent.bootstrap(sac_state, batch.next_obs, batch.discount,
-                           boot_key)
-    reward_params, opt_state, metrics = meta.meta_update(
-        reward_params, opt_state, sac_state.critic_params,
-        meta.MetaBatch(batch.obs, batch.action, boot), prefs,
-        reward_apply=reward.mean_reward, critic_apply=agent.critic_apply,
-        reward_optimizer=optimizer, inner_lr=inner_lr)
-    real = batch._replace(
-        reward=reward.mean_reward(reward_params, batch.obs, batch.action))
-    sac_state, sac_metrics = agent.critic_step(sac_state, real, critic_key)
-    sac_state, sac_metrics = agent.finish_update(sac_state, real.obs,
-                                                 actor_key, sac_metrics)
-    return reward_params, opt_state, sac_state, {**sac_metrics, **metrics}
-  return jax.jit(step)
-
-
 def ours_bilevel_full(size):
-  """Our meta_update + SAC step on run.py's problem, same 10 pairs."""
-  from mrn_jax import meta, reward  # pylint: disable=import-outside-toplevel
+  """Our whole bilevel step, ``pbrl_trainer.bilevel_sac_step`` (meta_update,
+  then one SAC step on the new reward; the trainer's step less its replay
+  sample and relabel), on run.py's problem and its 10 pairs."""
+  # pylint: disable=import-outside-toplevel
+  from mrn_jax import pbrl_trainer, reward
   agent, state, batch, learner = ours._update_problem(size)
-  prefs = meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
-                               batch.next_obs[:10], batch.action[10:20],
-                               jnp.ones(10))
-  step = _bilevel_full_step(agent, reward.make_reward_optimizer(3e-4), 5e-4)
-  args = (learner.params, learner.opt_state, state, batch, prefs,
-          jax.random.PRNGKey(3))
+  optimizer = reward.make_reward_optimizer(3e-4)
+  step = jax.jit(lambda rp, ro, st, b, p, k: pbrl_trainer.bilevel_sac_step(
+      agent, optimizer, rp, ro, st, b, p, *jax.random.split(k),
+      inner_lr=5e-4, outer_weight=0.1))
+  args = (learner.params, learner.opt_state, state, batch,
+          ours.ten_pairs(batch), jax.random.PRNGKey(3))
   return (lambda: jax.block_until_ready(step(*args))), 1
 
 

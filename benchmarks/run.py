@@ -33,28 +33,38 @@ def median_time(fn, repeats: int) -> float:
   return statistics.median(times)
 
 
-def flops_of(jitted, *args) -> float:
-  """XLA's FLOP count of one call of a jitted function."""
-  cost = jitted.lower(*args).compile().cost_analysis()
+def compiled_flops(compiled) -> float:
+  """XLA's FLOP count of one call of a compiled program."""
+  cost = compiled.cost_analysis()
   if isinstance(cost, (list, tuple)):
     cost = cost[0]
   return float(cost.get("flops", float("nan")))
 
 
-def matmul_rate(repeats: int) -> float:
-  """f32 FLOP/s of a 1024² matmul chain (the machine's matmul floor)."""
-  n, chain = 1024, 8
-  a = jax.random.normal(jax.random.PRNGKey(0), (n, n)) / np.sqrt(n)
+def flops_of(jitted, *args) -> float:
+  """XLA's FLOP count of one call of a jitted function."""
+  return compiled_flops(jitted.lower(*args).compile())
+
+
+def matmul_rate(repeats: int, rows: int = 1024, inner: int = 1024,
+                dtype=jnp.float32) -> float:
+  """FLOP/s of a chain of 8 (rows × inner) @ (inner × inner) matmuls, inputs
+  in ``dtype``, accumulation in f32 (the machine's matmul floor; 1024² f32
+  by default)."""
+  chain = 8
+  w = (jax.random.normal(jax.random.PRNGKey(0), (inner, inner)) /
+       np.sqrt(inner)).astype(dtype)
+  x = jax.random.normal(jax.random.PRNGKey(1), (rows, inner))
 
   @jax.jit
   def f(x):
     for _ in range(chain):
-      x = x @ a
+      x = jnp.dot(x.astype(dtype), w, preferred_element_type=jnp.float32)
     return x
 
-  jax.block_until_ready(f(a))
-  t = median_time(lambda: jax.block_until_ready(f(a)), repeats)
-  return 2.0 * n**3 * chain / t
+  jax.block_until_ready(f(x))
+  t = median_time(lambda: jax.block_until_ready(f(x)), repeats)
+  return 2.0 * rows * inner * inner * chain / t
 
 
 # -- environments ------------------------------------------------------------
@@ -109,6 +119,14 @@ def _update_problem(size, matmul_dtype="float32"):
   return agent, state, batch, learner
 
 
+def ten_pairs(batch):
+  """10 labelled pairs (one step each) cut from a batch, for the meta step."""
+  from mrn_jax import meta
+  return meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
+                              batch.next_obs[:10], batch.action[10:20],
+                              jnp.ones(10))
+
+
 def meta_problem(size):
   """MRN's meta step at ``size``, jitted, and its arguments: 10 labelled
   pairs, the update problem's batch and bootstrap (closed over)."""
@@ -116,9 +134,7 @@ def meta_problem(size):
   agent, state, batch, learner = _update_problem(size)
   key = jax.random.PRNGKey(3)
   optimizer = reward.make_reward_optimizer(3e-4)
-  prefs = meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
-                               batch.next_obs[:10], batch.action[10:20],
-                               jnp.ones(10))
+  prefs = ten_pairs(batch)
   boot = agent.bootstrap(state, batch.next_obs, batch.discount, key)
   meta_batch = meta.MetaBatch(batch.obs, batch.action, boot)
   step = jax.jit(lambda rp, ro, cp: meta.meta_update(

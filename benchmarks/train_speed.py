@@ -98,7 +98,7 @@ class _Run:
 
   @property
   def is_mrn(self) -> bool:
-    return self.config.algo == "mrn"
+    return self.trainer.pbrl is not None and self.trainer.pbrl.is_mrn
 
   def start_steps(self) -> dict:
     """Start steps of a chunk without and (MRN) with a bilevel step."""

@@ -67,20 +67,8 @@ def _child(repeats: int) -> dict:
     s = run.SIZES[size]
     hidden, batch = s["hidden"][0], s["batch"]
     for dtype_name, dtype in (("f32", jnp.float32), ("bf16", jnp.bfloat16)):
-      w = (jax.random.normal(jax.random.PRNGKey(0), (hidden, hidden)) /
-           hidden**0.5).astype(dtype)
-      x = jax.random.normal(jax.random.PRNGKey(1), (batch, hidden))
-
-      @jax.jit
-      def chain(x, w=w):
-        for _ in range(8):
-          x = jnp.dot(x.astype(w.dtype), w, preferred_element_type=jnp.float32)
-        return x
-
-      jax.block_until_ready(chain(x))
-      t = run.median_time(lambda: jax.block_until_ready(chain(x)), repeats)
-      out[f"floor_gflops/{size}/{dtype_name}"] = (
-          2.0 * batch * hidden * hidden * 8 / t / 1e9)
+      out[f"floor_gflops/{size}/{dtype_name}"] = run.matmul_rate(
+          repeats, rows=batch, inner=hidden, dtype=dtype) / 1e9
       agent, state, tbatch, _ = run._update_problem(
           size, matmul_dtype="float32" if dtype_name == "f32" else "bfloat16")
       update = jax.jit(agent.update)
@@ -91,9 +79,8 @@ def _child(repeats: int) -> dict:
       t = run.median_time(
           lambda: jax.block_until_ready(compiled(state, tbatch, key)), repeats)
       out[f"update_ms/{size}/{dtype_name}"] = 1e3 * t
-      cost = compiled.cost_analysis()
-      cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-      out[f"update_gflop/{size}/{dtype_name}"] = float(cost["flops"]) / 1e9
+      out[f"update_gflop/{size}/{dtype_name}"] = run.compiled_flops(
+          compiled) / 1e9
       for lib, marker in LIBRARY_MARKERS.items():
         out[f"library_dots/{size}/{dtype_name}/{lib}"] = text.count(marker)
       # The HLO without metadata (names of source lines) identifies the
@@ -132,6 +119,11 @@ def dot_forms(repeats: int, n: int = 1024) -> dict:
 
 
 def run_option(name: str, repeats: int) -> dict:
+  # XLA silently ignores a word of XLA_FLAGS without a leading "--".
+  stray = [word for word in OPTIONS[name].split() if not word.startswith("--")]
+  if stray:
+    raise ValueError(f"option {name}: {stray} would be ignored by XLA; every "
+                     "XLA_FLAGS word must start with --")
   env = dict(os.environ, XLA_FLAGS=OPTIONS[name])
   proc = subprocess.run(
       [sys.executable, os.path.abspath(__file__), "--child",

@@ -55,6 +55,34 @@ class PbRLState:
   accuracy: jax.Array
 
 
+def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
+                     sac_state, batch, prefs, boot_key, update_key, *,
+                     inner_lr: float, outer_weight: float):
+  """MRN's bilevel step on one batch: ``meta_update`` of ψ (eq. 6–12), then
+  one real SAC update on the same batch with the new reward.
+
+  Returns:
+    ``(reward_params, reward_opt_state, sac_state, metrics)``.
+  """
+  bootstrap = sac.bootstrap(sac_state, batch.next_obs, batch.discount,
+                            boot_key)
+  params, opt_state, metrics = meta.meta_update(
+      reward_params, reward_opt_state, sac_state.critic_params,
+      meta.MetaBatch(batch.obs, batch.action, bootstrap), prefs,
+      reward_apply=reward.mean_reward, critic_apply=sac.critic_apply,
+      reward_optimizer=reward_optimizer, inner_lr=inner_lr,
+      outer_weight=outer_weight)
+  # The real update with the new reward (ψ is not a variable of the
+  # critic/actor losses, so no gradient reaches it).
+  real = batch._replace(
+      reward=reward.mean_reward(params, batch.obs, batch.action))
+  critic_key, actor_key = jax.random.split(update_key)
+  sac_state, sac_metrics = sac.critic_step(sac_state, real, critic_key)
+  sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
+                                             sac_metrics)
+  return params, opt_state, sac_state, {**sac_metrics, **metrics}
+
+
 class PbRLPhases:
   """PEBBLE/MRN phases over a :class:`mrn_jax.train.Trainer`."""
 
@@ -176,35 +204,24 @@ class PbRLPhases:
     return ts, {**metrics, **mean}
 
   def _bilevel_step(self, ts, key):
-    """MRN's bilevel step: meta-update ψ, then one real SAC update."""
-    cfg, sac = self.config, self.trainer.sac
-    sample_key, boot_key, shuffle_key, actor_key = jax.random.split(key, 4)
+    """MRN's bilevel step on a replay batch and the last labelled pairs."""
+    cfg = self.config
+    sample_key, boot_key, shuffle_key, update_key = jax.random.split(key, 4)
     batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                           cfg.sac.discount)
-    bootstrap = sac.bootstrap(ts.sac, batch.next_obs, batch.discount, boot_key)
     recent = reward.recent_first_steps(ts.pbrl.prefs, cfg.reward.reward_batch,
                                        shuffle_key)
     prefs = meta.PreferenceBatch(recent.obs0, recent.action0, recent.obs1,
                                  recent.action1, recent.label, recent.weight)
     learner = ts.pbrl.reward
-    params, opt_state, metrics = meta.meta_update(
-        learner.params, learner.opt_state, ts.sac.critic_params,
-        meta.MetaBatch(batch.obs, batch.action, bootstrap), prefs,
-        reward_apply=reward.mean_reward, critic_apply=sac.critic_apply,
-        reward_optimizer=self.optimizer, inner_lr=cfg.sac.critic_lr,
-        outer_weight=cfg.meta.outer_weight)
-    # The real update with the new reward, same batch (ψ is not a variable of
-    # the critic/actor losses, so no gradient reaches it).
-    real = batch._replace(
-        reward=reward.mean_reward(params, batch.obs, batch.action))
-    critic_key, actor_key = jax.random.split(actor_key)
-    sac_state, sac_metrics = sac.critic_step(ts.sac, real, critic_key)
-    sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
-                                               sac_metrics)
+    params, opt_state, sac_state, metrics = bilevel_sac_step(
+        self.trainer.sac, self.optimizer, learner.params, learner.opt_state,
+        ts.sac, batch, prefs, boot_key, update_key,
+        inner_lr=cfg.sac.critic_lr, outer_weight=cfg.meta.outer_weight)
     pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
                                                   opt_state=opt_state))
     ts = ts.replace(sac=sac_state, pbrl=pbrl)  # relabel: after_update
-    return ts, {**sac_metrics, **metrics}
+    return ts, metrics
 
   def chunk_metrics(self, ts) -> dict:
     return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
