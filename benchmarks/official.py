@@ -31,6 +31,8 @@ Rows:
   and t + 1) halved, so the every-other-step target update is counted as in
   training. Ours: ``jax.jit(agent.update)`` on ``run._update_problem`` timed
   as ``run.bench_updates`` does (a fixed batch, no replay sampling).
+  ``update_bf16`` is ours with ``sac.matmul_dtype = 'bfloat16'``, the
+  trainer's ``auto`` choice on a CPU with native bf16 matmuls.
 * ``bilevel_meta``: official ``train_MRN.Workspace.bilevel_update()``, the
   method ``Workspace.run`` calls every ``num_meta_steps`` steps in place of
   ``agent.update`` (always on an even step): replay sample, ensemble reward
@@ -45,7 +47,8 @@ Rows:
 * ``bilevel_full``: the same official call against ours doing what it does:
   ``mrn_jax.pbrl_trainer.bilevel_sac_step``, the trainer's own bilevel step
   (``meta_update``, then one SAC critic step and ``finish_update`` on the
-  new reward, bootstrap inside) less the trainer's replay sample. The buffer relabel that both
+  new reward, bootstrap inside) less the trainer's replay sample;
+  ``bilevel_full_bf16`` the same with bf16 matmuls. The buffer relabel that both
   training loops run after a bilevel step is not timed on either side.
 * ``matmul``: one 2048² f32 matmul in torch and in jax (ms; GFLOP/s shown).
 
@@ -453,27 +456,27 @@ def check_official_bilevel(ws, torch, mods):
 
 
 # -- our side ----------------------------------------------------------------
-def ours_update(size):
+def ours_update(size, matmul_dtype="float32"):
   """``jax.jit(agent.update)`` as ``run.bench_updates`` times it."""
-  agent, state, batch, _ = ours._update_problem(size)
+  agent, state, batch, _ = ours._update_problem(size, matmul_dtype)
   update = jax.jit(agent.update)
   key = jax.random.PRNGKey(3)
   return (lambda: jax.block_until_ready(update(state, batch, key))), 1
 
 
-def ours_meta(size):
+def ours_meta(size, matmul_dtype="float32"):
   """``meta.meta_update`` jitted as ``run.bench_updates`` builds it."""
-  step, args = ours.meta_problem(size)
+  step, args = ours.meta_problem(size, matmul_dtype)
   return (lambda: jax.block_until_ready(step(*args))), 1
 
 
-def ours_bilevel_full(size):
+def ours_bilevel_full(size, matmul_dtype="float32"):
   """Our whole bilevel step, ``pbrl_trainer.bilevel_sac_step`` (meta_update,
   then one SAC step on the new reward; the trainer's step less its replay
   sample and relabel), on run.py's problem and its 10 pairs."""
   # pylint: disable=import-outside-toplevel
   from mrn_jax import pbrl_trainer, reward
-  agent, state, batch, learner = ours._update_problem(size)
+  agent, state, batch, learner = ours._update_problem(size, matmul_dtype)
   optimizer = reward.make_reward_optimizer(3e-4)
   step = jax.jit(lambda rp, ro, st, b, p, k: pbrl_trainer.bilevel_sac_step(
       agent, optimizer, rp, ro, st, b, p, *jax.random.split(k),
@@ -543,17 +546,21 @@ def bench_size(size, parts, mods, args, torch, device):
   ws = make_official(mods, args.official_dir, size, args.buffer, device)
   if "update" in parts:
     timed = check_official_update(ws, torch)
-    t = time_rounds(f"update {size}", {"official": official_update(ws, torch),
-                                       "ours": ours_update(size)},
-                    args.rounds, args.repeats)
+    t = time_rounds(f"update {size}", {
+        "official": official_update(ws, torch), "ours": ours_update(size),
+        "ours_bf16": ours_update(size, "bfloat16")}, args.rounds, args.repeats)
     rows.append(_row("update", size, t["official"], t["ours"],
                      {"official": timed, "ours": "jax.jit(SAC.update)"}))
+    rows.append(_row("update_bf16", size, t["official"], t["ours_bf16"],
+                     {"official": timed, "ours": "jax.jit(SAC.update), "
+                      "sac.matmul_dtype=bfloat16"}))
   if "bilevel" in parts:
     timed = check_official_bilevel(ws, torch, mods)
     t = time_rounds(f"bilevel {size}",
                     {"official": official_bilevel(ws, torch),
                      "ours_meta": ours_meta(size),
-                     "ours_full": ours_bilevel_full(size)},
+                     "ours_full": ours_bilevel_full(size),
+                     "ours_full_bf16": ours_bilevel_full(size, "bfloat16")},
                     args.rounds, args.repeats)
     rows.append(_row("bilevel_meta", size, t["official"], t["ours_meta"],
                      {"official": timed,
@@ -562,6 +569,10 @@ def bench_size(size, parts, mods, args, torch, device):
                      {"official": timed,
                       "ours": "jax.jit(meta_update + critic_step + "
                               "finish_update)"}))
+    rows.append(_row("bilevel_full_bf16", size, t["official"],
+                     t["ours_full_bf16"],
+                     {"official": timed, "ours": "the same, "
+                      "sac.matmul_dtype=bfloat16"}))
   return rows
 
 

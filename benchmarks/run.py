@@ -127,11 +127,11 @@ def ten_pairs(batch):
                               jnp.ones(10))
 
 
-def meta_problem(size):
+def meta_problem(size, matmul_dtype="float32"):
   """MRN's meta step at ``size``, jitted, and its arguments: 10 labelled
   pairs, the update problem's batch and bootstrap (closed over)."""
   from mrn_jax import meta, reward
-  agent, state, batch, learner = _update_problem(size)
+  agent, state, batch, learner = _update_problem(size, matmul_dtype)
   key = jax.random.PRNGKey(3)
   optimizer = reward.make_reward_optimizer(3e-4)
   prefs = ten_pairs(batch)
@@ -145,39 +145,44 @@ def meta_problem(size):
 
 
 def bench_updates(results, repeats):
+  """The SAC update and MRN's meta step at both sizes, with float32 and with
+  bfloat16 matmuls (``sac.matmul_dtype``), each against the f32 floor."""
   rate = matmul_rate(repeats)
   results["matmul_gflops"] = rate / 1e9
   print(f"  matmul floor: {rate / 1e9:.1f} GFLOP/s (f32, 1024²)")
   for size in SIZES:
-    agent, state, batch, _ = _update_problem(size)
-    update = jax.jit(agent.update)
-    critic_step = jax.jit(agent.critic_step)
-    key = jax.random.PRNGKey(3)
-    jax.block_until_ready(update(state, batch, key))
-    jax.block_until_ready(critic_step(state, batch, key))
-    t_update = median_time(lambda: jax.block_until_ready(
-        update(state, batch, key)), repeats)
-    t_critic = median_time(lambda: jax.block_until_ready(
-        critic_step(state, batch, key)), repeats)
-    flops = flops_of(update, state, batch, key)
-    floor = flops / rate
-    results[f"sac_updates_per_s/{size}"] = 1.0 / t_update
-    results[f"sac_update_ms/{size}"] = 1e3 * t_update
-    results[f"sac_update_gflop/{size}"] = flops / 1e9
-    results[f"sac_update_floor_ratio/{size}"] = t_update / floor
-    print(f"  SAC update {size:9s}: {1e3 * t_update:7.1f} ms, "
-          f"{flops / 1e9:.2f} GFLOP, floor {1e3 * floor:.1f} ms, "
-          f"ratio {t_update / floor:.2f}", flush=True)
+    for dtype in ("float32", "bfloat16"):
+      tag = "" if dtype == "float32" else "_bf16"
+      agent, state, batch, _ = _update_problem(size, dtype)
+      update = jax.jit(agent.update)
+      critic_step = jax.jit(agent.critic_step)
+      key = jax.random.PRNGKey(3)
+      jax.block_until_ready(update(state, batch, key))
+      jax.block_until_ready(critic_step(state, batch, key))
+      t_update = median_time(lambda: jax.block_until_ready(
+          update(state, batch, key)), repeats)
+      t_critic = median_time(lambda: jax.block_until_ready(
+          critic_step(state, batch, key)), repeats)
+      flops = flops_of(update, state, batch, key)
+      floor = flops / rate
+      results[f"sac_updates_per_s{tag}/{size}"] = 1.0 / t_update
+      results[f"sac_update_ms{tag}/{size}"] = 1e3 * t_update
+      results[f"sac_update_gflop{tag}/{size}"] = flops / 1e9
+      results[f"sac_update_floor_ratio{tag}/{size}"] = t_update / floor
+      print(f"  SAC update {size:9s} {dtype:8s}: {1e3 * t_update:7.1f} ms, "
+            f"{flops / 1e9:.2f} GFLOP, f32 floor {1e3 * floor:.1f} ms, "
+            f"ratio {t_update / floor:.2f}", flush=True)
 
-    # MRN's meta step (pseudo-step + outer grad + Adam) vs one critic step.
-    step, args = meta_problem(size)
-    jax.block_until_ready(step(*args))
-    t_meta = median_time(lambda: jax.block_until_ready(step(*args)), repeats)
-    results[f"meta_update_ms/{size}"] = 1e3 * t_meta
-    results[f"meta_update_vs_critic_update/{size}"] = t_meta / t_critic
-    print(f"  meta_update {size:9s}: {1e3 * t_meta:7.1f} ms = "
-          f"{t_meta / t_critic:.2f}× one critic update "
-          f"({1e3 * t_critic:.1f} ms)", flush=True)
+      # MRN's meta step (pseudo-step + outer grad + Adam) vs one critic step.
+      step, args = meta_problem(size, dtype)
+      jax.block_until_ready(step(*args))
+      t_meta = median_time(lambda: jax.block_until_ready(step(*args)),
+                           repeats)
+      results[f"meta_update_ms{tag}/{size}"] = 1e3 * t_meta
+      results[f"meta_update_vs_critic_update{tag}/{size}"] = t_meta / t_critic
+      print(f"  meta_update {size:9s} {dtype:8s}: {1e3 * t_meta:7.1f} ms = "
+            f"{t_meta / t_critic:.2f}× one critic update "
+            f"({1e3 * t_critic:.1f} ms)", flush=True)
 
 
 # -- end to end --------------------------------------------------------------

@@ -28,7 +28,6 @@ matmul rate, and the best f32 rate any option reached in this run.
 from __future__ import annotations
 
 import argparse
-import functools
 import hashlib
 import json
 import os
@@ -101,10 +100,12 @@ def dot_forms(repeats: int, n: int = 1024) -> dict:
   import run  # benchmarks/run.py: timing helpers
   keys = jax.random.split(jax.random.PRNGKey(0), 2)
   a, b = (jax.random.normal(k, (n, n)) for k in keys)
-  mm = functools.partial(jnp.matmul, preferred_element_type=jnp.float32)
-  forms = {"x·W": lambda x, y: mm(x, y),
-           "xᵀ·g (weight grad)": lambda x, y: mm(x.T, y),
-           "g·Wᵀ (input grad)": lambda x, y: mm(x, y.T)}
+  # As networks.low_precision_dot_general and JAX's dot transpose emit them:
+  # dot_general contracting (lhs dim, rhs dim), no transposes.
+  dot = lambda lhs, rhs: lambda x, y: jax.lax.dot_general(
+      x, y, (((lhs,), (rhs,)), ((), ())), preferred_element_type=jnp.float32)
+  forms = {"x·W": dot(1, 0), "xᵀ·g (weight grad)": dot(0, 0),
+           "g·Wᵀ (input grad)": dot(1, 1)}
   out = {}
   for dtype in (jnp.float32, jnp.bfloat16):
     x, y = a.astype(dtype), b.astype(dtype)

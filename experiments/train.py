@@ -77,8 +77,12 @@ def _run(argv):
     config_lib.validate(config)
   except config_lib.ConfigError as e:
     _fail(e, 2)
+  from mrn_jax.rl import networks
+  dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
+  dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
   print(f"mrn_jax: {config.algo} on {config.task}, {config.num_train_steps} "
-        f"steps, workdir {_WORKDIR.value}", flush=True)
+        f"steps, {dtype} matmuls (sac.matmul_dtype={config.sac.matmul_dtype}),"
+        f" workdir {_WORKDIR.value}", flush=True)
   try:
     final = train.train(config, _WORKDIR.value)
   except (config_lib.ConfigError, logger.RunDirError,

@@ -9,10 +9,10 @@ from __future__ import annotations
 import math
 
 from mrn_jax.envs import registry
+from mrn_jax.rl import networks
 
 ALGOS = ("sac", "pebble", "mrn")
 FEED_TYPES = {0: "uniform", 1: "disagreement", 2: "entropy"}
-MATMUL_DTYPES = ("float32", "bfloat16")
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
 
 
@@ -90,8 +90,9 @@ def validate(config) -> None:
     _check(math.isfinite(config.sac[field]) and config.sac[field] > 0,
            f"sac.{field}", f"must be finite and > 0, got {config.sac[field]}")
   matmul_dtype = config.sac.get("matmul_dtype", "float32")
-  _check(matmul_dtype in MATMUL_DTYPES, "sac.matmul_dtype",
-         f"unknown dtype {matmul_dtype!r}; valid: {', '.join(MATMUL_DTYPES)}")
+  _check(matmul_dtype in networks.MATMUL_DTYPES, "sac.matmul_dtype",
+         f"unknown dtype {matmul_dtype!r}; valid: "
+         f"{', '.join(networks.MATMUL_DTYPES)}")
   if is_pbrl(config):
     _validate_pbrl(config, task_config)
 

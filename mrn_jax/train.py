@@ -132,7 +132,10 @@ class Trainer:
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
     self.evaluate = jax.jit(evaluation.make_evaluator(
-        self.eval_env, self.sac.deterministic_action, self.episode_length))
+        self.eval_env, self.sac.deterministic_action, self.episode_length,
+        q_value=lambda params, obs, action: self.sac.critic_apply(
+            params, obs, action).min(0),
+        discount=s.discount))
     self.train_chunk = jax.jit(self._chunk, donate_argnums=0)
     self.pbrl = None
     if config_lib.is_pbrl(config):
@@ -271,7 +274,7 @@ class Trainer:
   # -- evaluation ----------------------------------------------------------
   def run_eval(self, ts: TrainState, key) -> dict:
     """Evaluation with ``key``; :func:`eval_key` gives the key of a step."""
-    return self.evaluate(ts.sac.actor_params, key)
+    return self.evaluate(ts.sac.actor_params, key, ts.sac.critic_params)
 
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -374,7 +377,8 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   config = trainer.config
   key = eval_key(config.seed, 0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
-              ("evaluation", "evaluate", trainer, (ts.sac.actor_params, key))]
+              ("evaluation", "evaluate", trainer,
+               (ts.sac.actor_params, key, ts.sac.critic_params))]
   if trainer.pbrl is not None and step < config.num_train_steps:
     programs.append(("feedback session", "feedback", trainer.pbrl,
                      (ts, key, jnp.asarray(True))))

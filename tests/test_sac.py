@@ -3,6 +3,7 @@
 import functools
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -199,3 +200,94 @@ def test_bf16_critic_is_the_f32_critic_within_bf16_rounding():
   assert q16.dtype == jnp.float32
   error = np.abs(np.asarray(q16 - q32)).max() / np.abs(np.asarray(q32)).max()
   assert 0 < error < 0.02
+
+
+def _dot_dtypes(fn, *args):
+  """(lhs dtype, rhs dtype) of every dot_general in ``fn``'s jaxpr."""
+  found = []
+
+  def visit(jaxpr):
+    for eqn in jaxpr.eqns:
+      if eqn.primitive.name == "dot_general":
+        found.append(tuple(v.aval.dtype.name for v in eqn.invars))
+      for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+        visit(sub)
+
+  visit(jax.make_jaxpr(fn)(*args).jaxpr)
+  return found
+
+
+def test_bf16_dense_backward_input_gradient_in_bf16_weight_gradient_in_f32():
+  layer = networks.dense(3, networks._ORTHOGONAL, jnp.bfloat16)
+  x = jnp.array([[1.0 + 2.0**-10, -2.0, 0.5], [0.25, 1.0, -1.0]])
+  params = layer.init(jax.random.PRNGKey(0), x)
+  kernel = np.asarray(params["params"]["kernel"])
+  cotangent = jnp.array([[1.0 + 2.0**-9, 3.0, -1.0], [0.5, -0.75, 2.0]])
+  loss = lambda p, x: (layer.apply(p, x) * cotangent).sum()
+  grads, dx = jax.grad(loss, argnums=(0, 1))(params, x)
+  rounded = lambda a: np.asarray(jnp.asarray(a).astype(jnp.bfloat16),
+                                 np.float32)
+  # dx = round(g)·round(W)ᵀ; dW = xᵀ·g in f32; db = Σ g.
+  np.testing.assert_allclose(dx, rounded(cotangent) @ rounded(kernel).T,
+                             rtol=1e-6)
+  assert not np.allclose(dx, np.asarray(cotangent) @ kernel.T, rtol=1e-6,
+                         atol=0)
+  np.testing.assert_allclose(grads["params"]["kernel"],
+                             np.asarray(x).T @ np.asarray(cotangent), rtol=1e-6)
+  np.testing.assert_allclose(grads["params"]["bias"], cotangent.sum(0),
+                             rtol=1e-6)
+  assert grads["params"]["kernel"].dtype == jnp.float32
+  # The forward and the input-gradient dots read bf16; the weight gradient f32.
+  assert sorted(_dot_dtypes(jax.grad(loss, argnums=(0, 1)), params, x)) == [
+      ("bfloat16", "bfloat16"), ("bfloat16", "bfloat16"),
+      ("float32", "float32")]
+
+
+def test_bf16_meta_update_matches_f32_meta_gradient():
+  """MRN's second-order meta-gradient runs through the bf16 critic's custom
+  backward and stays close to the f32 one."""
+  from mrn_jax import meta, reward
+
+  def metrics(matmul_dtype):
+    agent = sac_lib.make_sac(6, 2, hidden_sizes=(64, 64),
+                             matmul_dtype=matmul_dtype)
+    state = agent.init(jax.random.PRNGKey(0))
+    k = jax.random.split(jax.random.PRNGKey(1), 4)
+    b = 64
+    batch = sac_lib.Transition(
+        jax.random.normal(k[0], (b, 6)),
+        jax.random.uniform(k[1], (b, 2), minval=-1, maxval=1),
+        jax.random.normal(k[2], (b, 6)), jax.random.normal(k[3], (b,)),
+        jnp.full((b,), 0.99))
+    learner = reward.init_reward_learner(jax.random.PRNGKey(2), 6, 2,
+                                         reward.make_reward_optimizer())
+    prefs = meta.PreferenceBatch(batch.obs[:10], batch.action[:10],
+                                 batch.next_obs[:10], batch.action[10:20],
+                                 jnp.ones(10))
+    boot = agent.bootstrap(state, batch.next_obs, batch.discount,
+                           jax.random.PRNGKey(3))
+    _, _, out = meta.meta_update(
+        learner.params, learner.opt_state, state.critic_params,
+        meta.MetaBatch(batch.obs, batch.action, boot), prefs,
+        reward_apply=reward.mean_reward, critic_apply=agent.critic_apply,
+        reward_optimizer=reward.make_reward_optimizer(3e-4), inner_lr=5e-4)
+    return out
+
+  f32, bf16 = metrics("float32"), metrics("bfloat16")
+  np.testing.assert_allclose(bf16["meta/grad_norm"], f32["meta/grad_norm"],
+                             rtol=0.05)
+  np.testing.assert_allclose(bf16["meta/outer_loss"], f32["meta/outer_loss"],
+                             rtol=0.01)
+
+
+def test_auto_matmul_dtype_is_bf16_only_on_a_cpu_with_native_bf16(
+    monkeypatch):
+  for backend, native, expected in (("cpu", True, jnp.bfloat16),
+                                    ("cpu", False, None), ("gpu", True, None)):
+    monkeypatch.setattr(networks.jax, "default_backend", lambda b=backend: b)
+    monkeypatch.setattr(networks, "cpu_has_native_bf16", lambda n=native: n)
+    assert networks.resolve_matmul_dtype("auto") == expected
+  assert networks.resolve_matmul_dtype("float32") is None
+  assert networks.resolve_matmul_dtype("bfloat16") == jnp.bfloat16
+  with pytest.raises(ValueError, match="unknown matmul dtype 'float16'"):
+    networks.resolve_matmul_dtype("float16")

@@ -21,15 +21,94 @@ from mrn_jax.rl import orthogonal
 _ORTHOGONAL = orthogonal.orthogonal()
 
 
+def low_precision_dot_general(matmul_dtype: Any) -> Callable:
+  """A ``dot_general`` for ``nn.Dense`` with ``matmul_dtype`` matmuls that
+  accumulate and return float32.
+
+  Forward ``y = x·W`` and the input gradient ``dx = g·Wᵀ`` read ``x``, ``W``
+  and the cotangent ``g`` rounded to ``matmul_dtype``; the weight gradient
+  ``dW = xᵀ·g`` is float32. Written as a ``custom_vjp`` because JAX's own
+  transpose of a bf16 dot with f32 output multiplies the f32 cotangent by
+  the weights upcast to f32, so ``dx`` would stay an f32 matmul. Parameters
+  and their gradients stay float32.
+  """
+
+  @functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
+  def dot(x, w, dimension_numbers):
+    return jax.lax.dot_general(x.astype(matmul_dtype), w.astype(matmul_dtype),
+                               dimension_numbers,
+                               preferred_element_type=jnp.float32)
+
+  def forward(x, w, dimension_numbers):
+    return dot(x, w, dimension_numbers), (x, w)
+
+  def backward(dimension_numbers, residuals, g):
+    x, w = residuals
+    dx = jax.lax.dot_general(g.astype(matmul_dtype), w.astype(matmul_dtype),
+                             (((g.ndim - 1,), (1,)), ((), ())),
+                             preferred_element_type=jnp.float32)
+    # The weight gradient contracts the batch (leading) dims of both
+    # operands; XLA's CPU backend upcasts that form to f32 anyway (and fails
+    # on one it misses: "DotThunk ... BF16 x BF16 = F32"), so it is f32 here.
+    batch = tuple(range(x.ndim - 1))
+    dw = jax.lax.dot_general(x, g.astype(x.dtype), ((batch, batch), ((), ())),
+                             preferred_element_type=jnp.float32)
+    return dx.astype(x.dtype), dw.astype(w.dtype)
+
+  dot.defvjp(forward, backward)
+
+  def dot_general(lhs, rhs, dimension_numbers, precision=None,
+                  preferred_element_type=None):
+    del precision, preferred_element_type  # f32 accumulation and output
+    expected = (((lhs.ndim - 1,), (0,)), ((), ()))
+    (contract, batch) = dimension_numbers
+    if (tuple(map(tuple, contract)), tuple(map(tuple, batch))) != expected:
+      raise ValueError(f"expected nn.Dense's dimension numbers {expected}, "
+                       f"got {dimension_numbers}")
+    return dot(lhs, rhs, expected)
+
+  return dot_general
+
+
+MATMUL_DTYPES = ("auto", "float32", "bfloat16")
+
+
+def cpu_has_native_bf16() -> bool:
+  """Whether this (Linux x86) CPU has bf16 matmul instructions (AMX-BF16 or
+  AVX512-BF16), the ones XLA's CPU dots use for bf16 inputs."""
+  try:
+    with open("/proc/cpuinfo") as f:
+      flags = set(f.read().split())
+  except OSError:
+    return False
+  return bool(flags & {"amx_bf16", "avx512_bf16"})
+
+
+def resolve_matmul_dtype(name: str) -> Any:
+  """The matmul input dtype for ``sac.matmul_dtype`` (None means float32).
+
+  ``'auto'`` is bfloat16 on a CPU backend whose CPU has native bf16 matmuls
+  (:func:`cpu_has_native_bf16`), where the SAC update runs about 2× faster
+  (``benchmarks/README.md``), and float32 everywhere else (GPUs, and CPUs
+  that would emulate bf16).
+  """
+  if name not in MATMUL_DTYPES:
+    raise ValueError(f"unknown matmul dtype {name!r}; valid: "
+                     f"{', '.join(MATMUL_DTYPES)}")
+  if name == "auto":
+    fast = jax.default_backend() == "cpu" and cpu_has_native_bf16()
+    name = "bfloat16" if fast else "float32"
+  return {"float32": None, "bfloat16": jnp.bfloat16}[name]
+
+
 def dense(size: int, kernel_init: Callable, matmul_dtype: Any = None):
   """A float32 dense layer; with ``matmul_dtype`` (e.g. ``jnp.bfloat16``) its
-  matmul reads inputs and weights in that dtype and accumulates and returns
-  float32 (the parameters stay float32)."""
+  forward and backward matmuls read inputs in that dtype and accumulate in
+  float32 (:func:`low_precision_dot_general`)."""
   if matmul_dtype is None:
     return nn.Dense(size, kernel_init=kernel_init)
-  return nn.Dense(size, kernel_init=kernel_init, dtype=matmul_dtype,
-                  dot_general=functools.partial(
-                      jax.lax.dot_general, preferred_element_type=jnp.float32))
+  return nn.Dense(size, kernel_init=kernel_init,
+                  dot_general=low_precision_dot_general(matmul_dtype))
 
 
 class MLP(nn.Module):

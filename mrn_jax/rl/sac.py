@@ -60,7 +60,7 @@ class SACConfig:
   log_std_min: float = -5.0
   log_std_max: float = 2.0
   betas: tuple[float, float] = (0.9, 0.999)
-  matmul_dtype: str = "float32"  # 'bfloat16': bf16 matmuls, f32 accumulation
+  matmul_dtype: str = "float32"  # or 'bfloat16' / 'auto': networks.resolve_matmul_dtype
 
 
 @flax.struct.dataclass
@@ -82,8 +82,7 @@ class SAC:
 
   def __init__(self, config: SACConfig):
     self.config = config
-    matmul_dtype = {"float32": None, "bfloat16": jnp.bfloat16}[
-        config.matmul_dtype]
+    matmul_dtype = networks.resolve_matmul_dtype(config.matmul_dtype)
     self.actor = networks.Actor(config.hidden_sizes, config.action_size,
                                 config.log_std_min, config.log_std_max,
                                 matmul_dtype)
