@@ -89,7 +89,7 @@ def validate(config) -> None:
   for field in ("actor_lr", "critic_lr", "alpha_lr", "init_temperature"):
     _check(math.isfinite(config.sac[field]) and config.sac[field] > 0,
            f"sac.{field}", f"must be finite and > 0, got {config.sac[field]}")
-  matmul_dtype = config.sac.get("matmul_dtype", "float32")
+  matmul_dtype = config.sac.get("matmul_dtype", "auto")
   _check(matmul_dtype in networks.MATMUL_DTYPES, "sac.matmul_dtype",
          f"unknown dtype {matmul_dtype!r}; valid: "
          f"{', '.join(networks.MATMUL_DTYPES)}")

@@ -128,7 +128,7 @@ class Trainer:
         target_update_period=s.target_update_period,
         actor_update_period=s.actor_update_period, log_std_min=s.log_std_min,
         log_std_max=s.log_std_max,
-        matmul_dtype=s.get("matmul_dtype", "float32")))
+        matmul_dtype=s.get("matmul_dtype", "auto")))
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
     self.evaluate = jax.jit(evaluation.make_evaluator(

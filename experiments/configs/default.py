@@ -40,7 +40,7 @@ def get_config():
   c.sac.actor_update_period = 1  # updates between actor/alpha updates
   c.sac.log_std_min = -5.0  # lower bound of the actor's log-std
   c.sac.log_std_max = 2.0  # upper bound of the actor's log-std
-  c.sac.matmul_dtype = "float32"  # actor/critic matmul inputs: 'float32' or 'bfloat16' (f32 accumulation)
+  c.sac.matmul_dtype = "auto"  # actor/critic matmul inputs: 'float32', 'bfloat16' (f32 accumulation) or 'auto' (bf16 on a CPU with native bf16)
 
   c.reward = config_dict.ConfigDict()
   c.reward.ensemble_size = 3  # reward ensemble members
