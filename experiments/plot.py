@@ -22,18 +22,21 @@ import os
 import numpy as np
 
 
-def load_run(workdir: str, metric: str):
-  """(algo, task, seed, steps, values) of one run directory."""
+def load_runs(workdir: str, metric: str) -> list:
+  """[(algo, task, seed, steps, values)] of one run directory: one entry per
+  seed (a run of ``num_seeds`` seeds has a ``seed`` column)."""
   with open(os.path.join(workdir, "config.json")) as f:
     config = json.load(f)
-  steps, values = [], []
+  series = collections.defaultdict(lambda: ([], []))
   with open(os.path.join(workdir, "metrics.csv")) as f:
     for row in csv.DictReader(f):
       if row.get(metric):
+        steps, values = series[int(row.get("seed") or config["seed"])]
         steps.append(int(row["step"]))
         values.append(float(row[metric]))
-  return config["algo"], config["task"], config["seed"], np.array(steps), \
-      np.array(values)
+  return [(config["algo"], config["task"], seed, np.array(steps),
+           np.array(values)) for seed, (steps, values) in sorted(
+               series.items())]
 
 
 def summarise(runs, metric: str):
@@ -68,11 +71,11 @@ def main(argv=None):
       if not os.path.exists(os.path.join(r, "metrics.csv")):
         print(f"skipping {r}: no metrics.csv yet")
         continue
-      algo, task, seed, steps, values = load_run(r, metric)
-      if args.max_step:
-        keep = steps <= args.max_step
-        steps, values = steps[keep], values[keep]
-      runs.append((algo, task, seed, steps, values))
+      for algo, task, seed, steps, values in load_runs(r, metric):
+        if args.max_step:
+          keep = steps <= args.max_step
+          steps, values = steps[keep], values[keep]
+        runs.append((algo, task, seed, steps, values))
     groups = summarise(runs, metric)
     panels.append((metric, groups))
     print(f"| algo | task | seeds | last common step | {metric} mean ± std |")

@@ -54,6 +54,8 @@ def validate(config) -> None:
     task_config = registry.task_config(task, **dict(config.env_overrides))
   except ValueError as e:
     raise ConfigError(f"config.env_overrides: {e}") from None
+  if "num_seeds" in config:
+    _positive_int(config, "num_seeds")
   for field in ("num_envs", "num_train_steps", "batch_size", "updates_per_step",
                 "eval_frequency", "num_eval_episodes", "log_frequency",
                 "sac.hidden_dim", "sac.hidden_depth",

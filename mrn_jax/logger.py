@@ -130,36 +130,68 @@ class RunLogger:
   The CSV header is the union of keys seen so far; when a new key shows up
   the file is rewritten with the wider header, so no column is ever lost.
   A metric missing from a row (not produced by that chunk) is left empty.
+  Every row has a ``seed`` column; a run of several seeds (``num_seeds``)
+  writes one row per seed and step, and TensorBoard events per seed under
+  ``tb/seed_<seed>``.
   """
 
   def __init__(self, workdir: str, config, total_steps: int,
-               progress_bar: bool = True, resume_step: int | None = None):
+               progress_bar: bool = True, resume_step: int | None = None,
+               seeds: list[int] | None = None):
     os.makedirs(workdir, exist_ok=True)
     self.workdir = workdir
     _atomic_write(os.path.join(workdir, "config.json"),
                   config.to_json_best_effort(indent=2))
     self.csv_path = os.path.join(workdir, "metrics.csv")
+    self.seeds = list(seeds) if seeds else [int(config.seed)]
     self.rows: list[dict] = []
-    self.fields: list[str] = ["step"]
+    self.fields: list[str] = ["step", "seed"]
     if resume_step is not None and os.path.exists(self.csv_path):
       # Keep the rows up to the checkpoint we resume from; later ones are
       # redone (a crash after the checkpoint loses nothing else).
       self.fields, self.rows = _read_rows(self.csv_path, resume_step)
       self._rewrite()
     from tensorboardX import SummaryWriter  # heavy import, only when logging
-    self.tb = SummaryWriter(
-        os.path.join(workdir, "tb"),
-        purge_step=None if resume_step is None else resume_step + 1)
+    purge = None if resume_step is None else resume_step + 1
+    tb_dir = lambda seed: os.path.join(workdir, "tb") if len(
+        self.seeds) == 1 else os.path.join(workdir, "tb", f"seed_{seed}")
+    self.tb = {seed: SummaryWriter(tb_dir(seed), purge_step=purge)
+               for seed in self.seeds}
     self.bar = tqdm.tqdm(total=total_steps, unit="step", dynamic_ncols=True,
                          disable=not progress_bar, mininterval=1.0,
                          initial=resume_step or 0)
     self.last_eval: dict = {}
 
-  def write(self, step: int, metrics: Mapping[str, float]) -> None:
-    row = {"step": int(step), **{k: float(v) for k, v in metrics.items()}}
+  def last_rows(self) -> list[dict]:
+    """The metrics of the last step written, one dict per seed."""
+    if not self.rows:
+      return [{} for _ in self.seeds]
+    step = str(self.rows[-1]["step"])
+    by_seed = {str(r.get("seed", self.seeds[0])): r for r in self.rows
+               if str(r["step"]) == step}
+    return [{k: float(v) for k, v in by_seed.get(str(seed), {}).items()
+             if k not in ("step", "seed") and v != ""}
+            for seed in self.seeds]
+
+  def write_seeds(self, step: int, per_seed: list[Mapping[str, float]]):
+    """One row per seed (``per_seed`` in the order of ``seeds``)."""
+    for seed, metrics in zip(self.seeds, per_seed):
+      self.write(step, metrics, seed)
+    evals = [{k: v for k, v in m.items() if k.startswith("eval/")}
+             for m in per_seed]
+    if any(evals):
+      keys = set().union(*evals)
+      self.last_eval = {k: sum(e[k] for e in evals if k in e) /
+                        sum(k in e for e in evals) for k in keys}
+
+  def write(self, step: int, metrics: Mapping[str, float],
+            seed: int | None = None) -> None:
+    seed = self.seeds[0] if seed is None else int(seed)
+    row = {"step": int(step), "seed": seed,
+           **{k: float(v) for k, v in metrics.items()}}
     for key, value in row.items():
-      if key != "step" and math.isfinite(value):
-        self.tb.add_scalar(key, value, step)
+      if key not in ("step", "seed") and math.isfinite(value):
+        self.tb[seed].add_scalar(key, value, step)
     new = [k for k in row if k not in self.fields]
     self.fields.extend(new)
     self.rows.append(row)
@@ -188,8 +220,10 @@ class RunLogger:
     self.bar.update(steps)
 
   def flush(self) -> None:
-    self.tb.flush()
+    for writer in self.tb.values():
+      writer.flush()
 
   def close(self) -> None:
     self.bar.close()
-    self.tb.close()
+    for writer in self.tb.values():
+      writer.close()

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from mrn_jax import meta, pebble, replay, reward
+from mrn_jax import seeds as seeds_lib, train as train_lib
 
 META_BRANCH = 3  # index of MRN's bilevel step in update_branches' switch
 
@@ -100,7 +101,10 @@ class PbRLPhases:
         num_queries=r.reward_batch, segment_length=r.segment_length,
         large_batch=r.large_batch)
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
-    self.feedback = jax.jit(self._feedback, donate_argnums=0)
+    feedback = self._feedback
+    if trainer.num_seeds > 1:
+      feedback = seeds_lib.over_seeds(self._seed_feedback, 3, (0, None, 0))
+    self.feedback = jax.jit(feedback, donate_argnums=0)
 
   def init(self, key) -> PbRLState:
     t, r = self.trainer, self.config.reward
@@ -141,14 +145,21 @@ class PbRLPhases:
     branches = [lambda t, k: (t, {}), self._unsup_update,
                 lambda t, k: self.trainer.sac_updates(t, k, False)]
     if self.is_mrn:
+      # The switch index depends on the step alone, so under the seed vmap
+      # (train.py, ``num_seeds``) it stays unbatched and the switch stays a
+      # switch; whether each seed still has labels is decided inside.
       n = cfg.meta.num_meta_steps
       crosses = (step // n) != ((step + cfg.num_envs) // n)
-      labels_left = ts.pbrl.total_feedback < cfg.reward.max_feedback
-      meta_now = (index == 2) & crosses & labels_left & (
-          ts.pbrl.total_feedback > 0)
-      index = jnp.where(meta_now, META_BRANCH, index)
-      branches.append(self._meta_update)
+      index = jnp.where((index == 2) & crosses, META_BRANCH, index)
+      branches.append(lambda t, k: train_lib.switch_with_metrics(
+          self.meta_active(t).astype(jnp.int32), branches[2:3] + [
+              self._meta_update], t, k))
     return branches, index
+
+  def meta_active(self, ts):
+    """Whether MRN's bilevel step runs when due: labels spent, some left."""
+    spent = ts.pbrl.total_feedback
+    return (spent > 0) & (spent < self.config.reward.max_feedback)
 
   def after_update(self, ts, index):
     """MRN: relabels the buffer with the new ψ where the bilevel step ran.
@@ -161,7 +172,7 @@ class PbRLPhases:
       return ts
     return ts.replace(buffer=replay.relabel(
         ts.buffer, self.reward_fn(ts.pbrl.reward.params),
-        active=index == META_BRANCH))
+        active=(index == META_BRANCH) & self.meta_active(ts)))
 
   def _unsup_update(self, ts, key):
     """``updates_per_step`` SAC updates on PEBBLE's normalised k-NN
@@ -263,19 +274,45 @@ class PbRLPhases:
                if jnp.ndim(v) == 0}
     return ts, metrics
 
+  def _seed_feedback(self, ts, key, first, active):
+    """One seed's session under the seed vmap; a seed whose labels are
+    spent (``active`` false) keeps its state, as a run of its own would."""
+    shapes = jax.eval_shape(self._feedback, ts, key, first)[1]
+    idle = {k: jnp.zeros(v.shape, v.dtype) for k, v in shapes.items()}
+    return jax.lax.cond(active, lambda t: self._feedback(t, key, first),
+                        lambda t: (t, idle), ts)
+
+  def feedback_args(self, ts, step: int):
+    """The arguments of :attr:`feedback` for a session at ``step``, each
+    seed's key a function of (its seed, step); seeded runs also pass which
+    seeds still have labels."""
+    first = jnp.asarray(step == self.unsup_end)
+    keys = [jax.random.fold_in(jax.random.PRNGKey(s), step)
+            for s in self.trainer.seeds]
+    if self.trainer.num_seeds == 1:
+      return ts, keys[0], first
+    active = ts.pbrl.total_feedback < self.config.reward.max_feedback
+    return ts, jnp.stack(keys), first, active
+
   def before_chunk(self, ts, step: int):
-    """Runs a feedback session when one is due at ``step``."""
+    """Runs a feedback session when one is due at ``step``; returns the new
+    state and one dict of session metrics per seed (empty where none ran)."""
     cfg = self.config
+    num_seeds = self.trainer.num_seeds
+    none = [{} for _ in range(num_seeds)]
     if step < self.unsup_end:
-      return ts, {}
-    first = step == self.unsup_end
+      return ts, none
     due = (step - self.unsup_end) % cfg.reward.num_interact == 0
-    if not due or int(ts.pbrl.total_feedback) >= cfg.reward.max_feedback:
-      return ts, {}
-    key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), step)
-    ts, metrics = self.feedback(ts, key, jnp.asarray(first))
+    active = jax.device_get(ts.pbrl.total_feedback).reshape(num_seeds) < (
+        cfg.reward.max_feedback)
+    if not due or not active.any():
+      return ts, none
+    ts, metrics = self.feedback(*self.feedback_args(ts, step))
     if cfg.algo == "mrn":  # meta_update trusts its labels; check them here
-      count = int(ts.pbrl.prefs.count)
-      meta.check_labels(jax.device_get(ts.pbrl.prefs.label[:count]))
-    return ts, {k: float(v) for k, v in jax.device_get(metrics).items()}
+      counts = jax.device_get(ts.pbrl.prefs.count).reshape(num_seeds)
+      labels = jax.device_get(ts.pbrl.prefs.label).reshape(num_seeds, -1)
+      for count, seed_labels in zip(counts, labels):
+        meta.check_labels(seed_labels[:int(count)])
+    per_seed = train_lib.host_metrics(metrics, num_seeds)
+    return ts, [m if ran else {} for m, ran in zip(per_seed, active)]
 

@@ -4,6 +4,11 @@
 def format_summary(config, final: dict, workdir: str) -> str:
   """A few lines: labels used, reward-model accuracy, the true return."""
   lines = [f"== {config.algo} on {config.task}: {config.num_train_steps} steps"]
+  num_seeds = config.get("num_seeds", 1)
+  if num_seeds > 1:
+    lines.append(f"seeds {config.seed}–{config.seed + num_seeds - 1}; the "
+                 "figures below are their means (metrics.csv has a row per "
+                 "seed)")
   if "pbrl/total_feedback" in final:
     lines.append(f"labels used: {int(final['pbrl/total_feedback'])} of "
                  f"{config.reward.max_feedback}")

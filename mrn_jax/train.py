@@ -35,7 +35,7 @@ import numpy as np
 import optax
 
 from mrn_jax import config as config_lib
-from mrn_jax import envs, evaluation, replay
+from mrn_jax import envs, evaluation, replay, seeds as seeds_lib
 from mrn_jax.rl import sac as sac_lib
 
 NUM_RECENT_RETURNS = 10  # training episodes averaged for the teacher's margin
@@ -71,18 +71,21 @@ class TrainState:
 def switch_with_metrics(index, branches, *operands):
   """``lax.switch`` whose branches may return different metric keys.
 
-  Each branch returns ``(state, metrics)``. Returns ``(state, metrics,
-  present)``: missing keys are filled with 0 and ``present[k]`` is 1 where
-  the taken branch produced ``k``, so means count only those iterations.
+  Each branch returns ``(state, metrics)``, or ``(state, metrics, present)``
+  (a nested ``switch_with_metrics``). Returns ``(state, metrics, present)``:
+  missing keys are filled with 0 and ``present[k]`` is 1 where the taken
+  branch produced ``k``, so means count only those iterations.
   """
   shapes = [jax.eval_shape(b, *operands)[1] for b in branches]
   keys = sorted(set().union(*[s.keys() for s in shapes]))
 
   def full(branch, produced):
     def run(*args):
-      state, metrics = branch(*args)
+      state, metrics, *given = branch(*args)
+      given = given[0] if given else {}
       values = {k: jnp.asarray(metrics.get(k, 0.0), jnp.float32) for k in keys}
-      present = {k: jnp.float32(k in produced) for k in keys}
+      present = {k: jnp.asarray(given.get(k, float(k in produced)),
+                                jnp.float32) for k in keys}
       return state, values, present
     return run
 
@@ -98,7 +101,7 @@ def present_mean(metrics, present):
 
 
 # A chunk's metrics dict holds, under this key, how many iterations produced
-# each metric of ``switch_with_metrics``; ``_host`` drops those with 0, so a
+# each metric of ``switch_with_metrics``; ``host_metrics`` drops those with 0, so a
 # metric the chunk did not produce is left empty in metrics.csv and absent
 # from TensorBoard instead of logged as 0.
 PRESENT_KEY = "_present"
@@ -131,18 +134,30 @@ class Trainer:
         matmul_dtype=s.get("matmul_dtype", "float32")))
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
-    self.evaluate = jax.jit(evaluation.make_evaluator(
+    self.num_seeds = int(config.get("num_seeds", 1))
+    self.seeds = [config.seed + i for i in range(self.num_seeds)]
+    seeded = self.num_seeds > 1  # one program over a leading seed axis
+    evaluate = evaluation.make_evaluator(
         self.eval_env, self.sac.deterministic_action, self.episode_length,
         q_value=lambda params, obs, action: self.sac.critic_apply(
-            params, obs, action).min(0),
-        discount=s.discount))
-    self.train_chunk = jax.jit(self._chunk, donate_argnums=0)
+            params, obs, action).min(0),  # the twin minimum SAC acts on
+        discount=s.discount)
+    self.evaluate = jax.jit(jax.vmap(evaluate) if seeded else evaluate)
+    chunk = seeds_lib.over_seeds(self._chunk, 0) if seeded else self._chunk
+    self.train_chunk = jax.jit(chunk, donate_argnums=0)
     self.pbrl = None
     if config_lib.is_pbrl(config):
       from mrn_jax import pbrl_trainer  # the preference learning phases
       self.pbrl = pbrl_trainer.PbRLPhases(self)
 
   # -- state ---------------------------------------------------------------
+  def init_run_state(self) -> TrainState:
+    """The run's initial state: :meth:`init_state` of ``config.seed``, or
+    with ``num_seeds`` > 1 those of every seed, stacked on a leading axis
+    (:mod:`mrn_jax.seeds`), each the state a separate run would start from."""
+    states = [self.init_state(jax.random.PRNGKey(s)) for s in self.seeds]
+    return states[0] if self.num_seeds == 1 else seeds_lib.stack(states)
+
   def init_state(self, key) -> TrainState:
     sac_key, env_key, pbrl_key, key = jax.random.split(key, 4)
     n = self.config.num_envs
@@ -272,9 +287,16 @@ class Trainer:
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------
-  def run_eval(self, ts: TrainState, key) -> dict:
-    """Evaluation with ``key``; :func:`eval_key` gives the key of a step."""
-    return self.evaluate(ts.sac.actor_params, key, ts.sac.critic_params)
+  def eval_keys(self, step: int):
+    """The key(s) of the evaluation at ``step`` (one per seed if seeded)."""
+    keys = [eval_key(s, step) for s in self.seeds]
+    return keys[0] if self.num_seeds == 1 else jnp.stack(keys)
+
+  def run_eval(self, ts: TrainState, step: int) -> list[dict]:
+    """The evaluation at ``step``: one host metrics dict per seed."""
+    metrics = self.evaluate(ts.sac.actor_params, self.eval_keys(step),
+                            ts.sac.critic_params)
+    return host_metrics(metrics, self.num_seeds)
 
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -286,13 +308,17 @@ def eval_key(seed: int, step: int) -> jax.Array:
   return jax.random.fold_in(jax.random.PRNGKey(seed + EVAL_SEED_OFFSET), step)
 
 
-def _host(metrics) -> dict:
-  """Host floats of a metrics dict, without the metrics no iteration of the
-  chunk produced (:data:`PRESENT_KEY`)."""
+def host_metrics(metrics, num_seeds: int = 1) -> list[dict]:
+  """Host floats of a metrics dict (leading seed axis if ``num_seeds`` > 1),
+  one dict per seed, without the metrics no iteration of the chunk produced
+  (:data:`PRESENT_KEY`)."""
   metrics = dict(jax.device_get(metrics))
   counts = metrics.pop(PRESENT_KEY, {})
-  return {k: float(v) for k, v in metrics.items()
-          if float(counts.get(k, 1)) > 0}
+  flat = lambda v: np.reshape(np.asarray(v, np.float64), (num_seeds,))
+  metrics = {k: flat(v) for k, v in metrics.items()}
+  counts = {k: flat(v) for k, v in counts.items()}
+  return [{k: float(v[i]) for k, v in metrics.items()
+           if k not in counts or counts[k][i] > 0} for i in range(num_seeds)]
 
 
 class NonFiniteError(RuntimeError):
@@ -375,13 +401,13 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   """Compiles the run's programs ahead of time, saying so, and installs the
   compiled executables on ``trainer``."""
   config = trainer.config
-  key = eval_key(config.seed, 0)
+  keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer,
-               (ts.sac.actor_params, key, ts.sac.critic_params))]
+               (ts.sac.actor_params, keys, ts.sac.critic_params))]
   if trainer.pbrl is not None and step < config.num_train_steps:
     programs.append(("feedback session", "feedback", trainer.pbrl,
-                     (ts, key, jnp.asarray(True))))
+                     trainer.pbrl.feedback_args(ts, 0)))
   names = ", ".join(p[0] for p in programs)
   _say(f"compiling {len(programs)} programs ({names})…", end="")
   start = time.perf_counter()
@@ -406,7 +432,8 @@ def train(config, workdir: str, *, progress_bar=None,
     on_log: optional callback ``(step, metrics)`` after every log row.
 
   Returns:
-    The last logged metrics (with the final evaluation).
+    The last logged metrics (with the final evaluation); with ``num_seeds``
+    > 1 their mean over seeds (each seed's rows are in metrics.csv).
 
   Raises:
     config.ConfigError, logger.RunDirError, checkpoint.CheckpointError: bad
@@ -421,7 +448,7 @@ def train(config, workdir: str, *, progress_bar=None,
   trainer = Trainer(config)
   bar = config.progress_bar if progress_bar is None else progress_bar
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
-  ts = trainer.init_state(jax.random.PRNGKey(config.seed))
+  ts = trainer.init_run_state()
   restored = ckpt.restore_latest(ts)
   if restored is not None:
     ts = restored
@@ -443,23 +470,23 @@ def train(config, workdir: str, *, progress_bar=None,
       _compile(trainer, ts, step, watchdog)
     log = logger_lib.RunLogger(
         workdir, config, config.num_train_steps, bar,
-        resume_step=step if restored is not None else None)
+        resume_step=step if restored is not None else None,
+        seeds=trainer.seeds)
     watchdog.on_fire.append(log.flush)
-    last = {k: float(v) for k, v in (log.rows[-1] if log.rows else {}).items()
-            if k != "step" and v != ""}
+    last = log.last_rows()
     if complete:
       _say(f"the run in {workdir} is complete ({step} steps)")
-      return last
+      return _seed_mean(last)
     if restored is None:
       with watchdog.watch("eval", 0, "evaluation at step 0"):
-        last = _host(trainer.run_eval(ts, eval_key(config.seed, 0)))
-      log.write(0, last)
+        last = trainer.run_eval(ts, 0)
+      log.write_seeds(0, last)
     while step < config.num_train_steps:
       if stop.received is not None:
         if step > 0:
           ckpt.save(step, ts)
         raise Interrupted(stop.received, step, ckpt.directory)
-      extra = {}
+      extra = [{} for _ in trainer.seeds]
       if trainer.pbrl is not None:
         with watchdog.watch("feedback", step,
                             f"feedback session at step {step}"):
@@ -469,28 +496,34 @@ def train(config, workdir: str, *, progress_bar=None,
       with watchdog.watch(_chunk_kind(config, step), step,
                           f"train chunk of steps {step}-{end}"):
         ts, metrics = trainer.train_chunk(ts)
-        metrics = _host(metrics)
+        per_seed = host_metrics(metrics, trainer.num_seeds)
       elapsed = time.perf_counter() - start
       first, step = step, end
-      metrics["training/steps_per_s"] = config.log_frequency / elapsed
-      metrics.update(extra)
-      if step % config.eval_frequency == 0 or step == config.num_train_steps:
+      evaluated = (step % config.eval_frequency == 0 or
+                   step == config.num_train_steps)
+      if evaluated:
         with watchdog.watch("eval", step, f"evaluation at step {step}"):
-          metrics.update(_host(trainer.run_eval(
-              ts, eval_key(config.seed, step))))
-      log.write(step, metrics)
-      bad = _non_finite(metrics)
-      if bad:
-        good = ckpt.steps()
-        raise NonFiniteError(
-            f"non-finite values in steps {first}-{step}: "
-            + ", ".join(bad[:6]) + ("" if len(bad) <= 6 else ", ...")
-            + "; stopped without saving this state; last good checkpoint: "
-            + (f"step {good[-1]} in {ckpt.directory}" if good else "none"))
-      log.advance(config.log_frequency, metrics["training/steps_per_s"])
-      last = metrics
+          evals = trainer.run_eval(ts, step)
+      for i, metrics in enumerate(per_seed):
+        metrics["training/steps_per_s"] = config.log_frequency / elapsed
+        metrics.update(extra[i])
+        if evaluated:
+          metrics.update(evals[i])
+      log.write_seeds(step, per_seed)
+      for seed, metrics in zip(trainer.seeds, per_seed):
+        bad = _non_finite(metrics)
+        if bad:
+          good = ckpt.steps()
+          raise NonFiniteError(
+              f"non-finite values in steps {first}-{step}"
+              + (f" of seed {seed}" if trainer.num_seeds > 1 else "") + ": "
+              + ", ".join(bad[:6]) + ("" if len(bad) <= 6 else ", ...")
+              + "; stopped without saving this state; last good checkpoint: "
+              + (f"step {good[-1]} in {ckpt.directory}" if good else "none"))
+      log.advance(config.log_frequency, config.log_frequency / elapsed)
+      last = per_seed
       if on_log is not None:
-        on_log(step, metrics)
+        on_log(step, _seed_mean(per_seed))
       if (config.checkpoint_frequency and
           step % config.checkpoint_frequency == 0):
         ckpt.save(step, ts)
@@ -500,4 +533,12 @@ def train(config, workdir: str, *, progress_bar=None,
     watchdog.stop()
     if log is not None:
       log.close()
-  return last
+  return _seed_mean(last)
+
+
+def _seed_mean(per_seed: list[dict]) -> dict:
+  """The mean over seeds of each metric (the one seed's own values if
+  there is one)."""
+  keys = {k for m in per_seed for k in m}
+  return {k: float(np.mean([m[k] for m in per_seed if k in m]))
+          for k in sorted(keys)}

@@ -66,7 +66,7 @@ def run():
   chunks = []
   for step in range(0, trainer.config.num_train_steps, CHUNK):
     before = _host(ts)
-    ts, extra = trainer.pbrl.before_chunk(ts, step)
+    ts, (extra,) = trainer.pbrl.before_chunk(ts, step)
     after_session = _host(ts)
     ts, metrics = trainer.train_chunk(ts)
     chunks.append(dict(step=step, before=before, session=after_session,

@@ -1,0 +1,141 @@
+"""Steps/s of ``num_seeds`` seeds in one vmapped program against one seed.
+
+Usage::
+
+  python benchmarks/seeds_speed.py [--seeds 1,3,5] [--algo sac] [--rounds 3]
+      [--task walker_walk] [--out results.json]
+
+For each ``num_seeds`` S, the trainer of ``<algo>.py:<task>_cpu`` (256×2,
+batch 256, 4 envs, one update per env step) is built with ``num_seeds = S``,
+its chunk compiled ahead of time (timed), driven past the seed phase, then
+chunks of ``log_frequency`` steps are timed round-robin over the values of
+S (median of ``--rounds``). Reported per S: wall time per chunk, steps/s
+per seed, and the speed-up against running S seeds one after another with
+the one-seed program (S × its chunk time / the S-seed chunk time).
+
+Also timed, as the cost of the auto-reset under vmap: 100 steps of the
+task's batched env for S seeds of 4 envs each, once as ``jax.vmap`` over
+seeds of the 4-env env (its batch-level reset ``lax.cond`` becomes a select
+that computes a reset every step) and once as one 4·S-env env (the cond
+stays a branch that runs only when an episode ends).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+
+def make_trainer(algo: str, task: str, num_seeds: int):
+  import importlib
+  from mrn_jax import train
+  config = importlib.import_module(f"experiments.configs.{algo}").get_config(
+      f"{task}_cpu")
+  config.updates_per_step = config.num_envs  # one update per env step
+  config.num_seeds = num_seeds
+  config.progress_bar = False
+  return train.Trainer(config)
+
+
+def chunk_times(algo, task, seeds, rounds, results):
+  runs = {}
+  for s in seeds:
+    trainer = make_trainer(algo, task, s)
+    ts = trainer.init_run_state()
+    start = time.perf_counter()
+    chunk = trainer.train_chunk.lower(ts).compile()
+    results[f"compile_s/seeds_{s}"] = time.perf_counter() - start
+    cfg = trainer.config
+    for _ in range(-(-cfg.num_seed_steps // cfg.log_frequency) + 1):
+      ts, _ = chunk(ts)  # past the seed phase, into updates
+    runs[s] = [chunk, jax.block_until_ready(ts), []]
+    print(f"  num_seeds {s}: chunk compiled in "
+          f"{results[f'compile_s/seeds_{s}']:.1f} s", flush=True)
+  for r in range(rounds):
+    for s, run in runs.items():
+      chunk, ts, times = run
+      start = time.perf_counter()
+      ts, metrics = chunk(ts)
+      jax.block_until_ready((ts, metrics))
+      times.append(time.perf_counter() - start)
+      run[1] = ts
+    print(f"  round {r + 1}/{rounds}: " + ", ".join(
+        f"S={s} {run[2][-1]:.2f} s" for s, run in runs.items()), flush=True)
+  length = trainer.config.log_frequency
+  one = statistics.median(runs[min(seeds)][2]) / min(seeds)
+  for s, (_, _, times) in runs.items():
+    t = statistics.median(times)
+    results[f"chunk_s/seeds_{s}"] = t
+    results[f"steps_per_s_per_seed/seeds_{s}"] = length / t
+    results[f"speedup_vs_sequential/seeds_{s}"] = s * one / t
+    print(f"  num_seeds {s}: {t:.2f} s per {length}-step chunk, "
+          f"{length / t:.1f} steps/s per seed, {s * one / t:.2f}× "
+          "sequential", flush=True)
+
+
+def reset_cost(task, seeds, rounds, results):
+  from mrn_jax import envs
+  for s in seeds:
+    if s == 1:
+      continue
+    per_seed = envs.make(task, num_envs=4)
+    flat = envs.make(task, num_envs=4 * s)
+
+    def rollout(env, step, reset):
+      def run(key):
+        state = reset(key)
+        def body(state, k):
+          shape = state.obs.shape[:-1] + (env.action_size,)
+          action = jax.random.uniform(k, shape, minval=-1, maxval=1)
+          return step(state, action), ()
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, 100))
+        return state.obs
+      return jax.jit(run)
+
+    keys = jax.random.split(jax.random.PRNGKey(0), s)
+    fns = {"vmap": (rollout(per_seed, jax.vmap(per_seed.step),
+                            jax.vmap(per_seed.reset)), keys),
+           "flat": (rollout(flat, flat.step, flat.reset),
+                    jax.random.PRNGKey(0))}
+    times = {}
+    for name, (fn, key) in fns.items():
+      jax.block_until_ready(fn(key))
+      samples = []
+      for _ in range(rounds):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(key))
+        samples.append(time.perf_counter() - start)
+      times[name] = statistics.median(samples)
+    results[f"env_100_steps_s/vmap/seeds_{s}"] = times["vmap"]
+    results[f"env_100_steps_s/flat/seeds_{s}"] = times["flat"]
+    print(f"  env, {s} seeds × 4 envs, 100 steps: vmap over seeds "
+          f"{times['vmap']:.3f} s, one {4 * s}-env batch {times['flat']:.3f} "
+          f"s ({times['vmap'] / times['flat']:.2f}×)", flush=True)
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("--seeds", default="1,3,5")
+  parser.add_argument("--algo", default="sac")
+  parser.add_argument("--task", default="walker_walk")
+  parser.add_argument("--rounds", type=int, default=3)
+  parser.add_argument("--out", default="")
+  args = parser.parse_args(argv)
+  seeds = sorted(int(s) for s in args.seeds.split(","))
+  results = {}
+  chunk_times(args.algo, args.task, seeds, args.rounds, results)
+  reset_cost(args.task, seeds, args.rounds, results)
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(results, f, indent=1, sort_keys=True)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,129 @@
+"""Many seeds in one program (``num_seeds``): each seed's run equals a
+separate run of that seed."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments.configs import mrn
+from mrn_jax import seeds, train
+
+pytestmark = pytest.mark.xdist_group("seeds")
+
+NUM_SEEDS, CHUNK = 2, 100
+
+
+def _config(num_seeds, seed=3):
+  c = mrn.get_config("probe")
+  c.num_envs = 2
+  c.num_train_steps = 6 * CHUNK
+  c.log_frequency = CHUNK
+  c.batch_size = 16
+  c.reward.max_feedback = 12  # sessions at 200, 300, 400: 5 + 5 + 2 labels
+  c.meta.num_meta_steps = 50
+  c.seed = seed
+  c.num_seeds = num_seeds
+  return c
+
+
+def _drive(trainer, ts):
+  """The train loop's chunks and sessions, recording host metrics."""
+  rows = []
+  for step in range(0, trainer.config.num_train_steps, CHUNK):
+    ts, extra = trainer.pbrl.before_chunk(ts, step)
+    ts, metrics = trainer.train_chunk(ts)
+    rows.append([{**m, **e} for m, e in zip(
+        train.host_metrics(metrics, trainer.num_seeds), extra)])
+  return ts, rows + [trainer.run_eval(ts, trainer.config.num_train_steps)]
+
+
+@pytest.fixture(scope="module")
+def runs():
+  seeded = train.Trainer(_config(NUM_SEEDS))
+  together = _drive(seeded, seeded.init_run_state())
+  apart = []
+  for seed in seeded.seeds:  # separate runs: configs with that seed
+    single = train.Trainer(_config(1, seed))
+    apart.append(_drive(single, single.init_run_state()))
+  return seeded, together, apart
+
+
+def test_seeded_run_keeps_a_seed_axis_and_shares_the_step(runs):
+  seeded, (ts, _), _ = runs
+  assert seeded.seeds == [3, 4]
+  assert ts.env_steps.shape == ()
+  assert int(ts.env_steps) == 6 * CHUNK
+  assert ts.sac.num_updates.shape == (NUM_SEEDS,)
+  assert ts.pbrl.total_feedback.tolist() == [12, 12]
+
+
+def test_each_seed_equals_its_separate_run(runs):
+  """Within float tolerance, not bit for bit: under vmap XLA compiles each
+  seed's matmuls and reductions as batched kernels, which round differently
+  in the last bit (stored observations differ by ~5e-7 after 600 steps,
+  metrics by up to ~6e-5). Every discrete decision (queries, labels,
+  phases, bilevel steps) comes out the same."""
+  _, (ts, rows), apart = runs
+  for i, (ts_i, rows_i) in enumerate(apart):
+    mine = seeds.unstack(ts, i)
+    np.testing.assert_array_equal(mine.pbrl.prefs.label, ts_i.pbrl.prefs.label)
+    for a, b in zip(jax.tree.leaves(mine), jax.tree.leaves(ts_i)):
+      np.testing.assert_allclose(np.asarray(a, np.float64),
+                                 np.asarray(b, np.float64), rtol=1e-3,
+                                 atol=1e-4)
+    for together, alone in zip(rows, rows_i):
+      assert set(together[i]) == set(alone[0])
+      for key, value in alone[0].items():
+        np.testing.assert_allclose(together[i][key], value, rtol=1e-3,
+                                   atol=1e-4, err_msg=key)
+  # The two seeds really are different runs.
+  assert not np.allclose(apart[0][0].sac.log_alpha, apart[1][0].sac.log_alpha)
+
+
+def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(runs):
+  seeded, (ts, _), _ = runs
+  spent = jnp.array([2, 12])  # seed 3 has 10 labels left, seed 4 none
+  ts = jax.tree.map(jnp.copy, ts)  # the calls below donate their input
+  ts = ts.replace(env_steps=jnp.asarray(2 * CHUNK, ts.env_steps.dtype),
+                  pbrl=ts.pbrl.replace(total_feedback=spent))
+  before = jax.tree.map(np.asarray, jax.device_get(ts))
+  ts, extra = seeded.pbrl.before_chunk(ts, 2 * CHUNK)
+  assert extra[1] == {} and extra[0]["pbrl/labelled"] == 5
+  assert ts.pbrl.total_feedback.tolist() == [7, 12]
+  for a, b in zip(jax.tree.leaves(seeds.unstack(ts, 1)),
+                  jax.tree.leaves(seeds.unstack(before, 1))):
+    np.testing.assert_array_equal(a, b)  # seed 4 untouched
+  ts, metrics = seeded.train_chunk(ts)  # steps 200-300 cross N = 50 twice
+  per_seed = train.host_metrics(metrics, NUM_SEEDS)
+  assert per_seed[0]["meta/steps"] == 2
+  assert per_seed[1]["meta/steps"] == 0
+  assert "meta/outer_loss" not in per_seed[1]
+
+
+def test_train_writes_one_row_per_seed_and_tensorboard_per_seed(runs,
+                                                                tmp_path):
+  from mrn_jax import logger
+  _, (_, rows), _ = runs
+  config = _config(NUM_SEEDS)
+  final = train.train(config, str(tmp_path))
+  csv_rows = logger.read_metrics(str(tmp_path))
+  steps = [0] + [CHUNK * (i + 1) for i in range(6)]
+  assert [(int(r["step"]), int(r["seed"])) for r in csv_rows] == [
+      (s, seed) for s in steps for seed in (3, 4)]
+  # The chunks' rows are the driven run's (same program, same inputs).
+  for chunk, seeded_rows in enumerate(rows[:-1]):
+    for i, expected in enumerate(seeded_rows):
+      row = csv_rows[2 * (chunk + 1) + i]
+      for key, value in expected.items():
+        if not key.startswith("eval/"):
+          np.testing.assert_allclose(float(row[key]), value, rtol=1e-6,
+                                     err_msg=key)
+  for seed in (3, 4):
+    assert os.listdir(tmp_path / "tb" / f"seed_{seed}")
+  last = [r for r in csv_rows if int(r["step"]) == 6 * CHUNK]
+  np.testing.assert_allclose(
+      final["eval/episode_return"],
+      np.mean([float(r["eval/episode_return"]) for r in last]), rtol=1e-6)
