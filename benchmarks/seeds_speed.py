@@ -87,22 +87,20 @@ def reset_cost(task, seeds, rounds, results):
     per_seed = envs.make(task, num_envs=4)
     flat = envs.make(task, num_envs=4 * s)
 
-    def rollout(env, step, reset):
+    def rollout(env):
       def run(key):
-        state = reset(key)
         def body(state, k):
-          shape = state.obs.shape[:-1] + (env.action_size,)
-          action = jax.random.uniform(k, shape, minval=-1, maxval=1)
-          return step(state, action), ()
-        state, _ = jax.lax.scan(body, state, jax.random.split(key, 100))
+          action = jax.random.uniform(k, state.obs.shape[:-1] +
+                                      (env.action_size,), minval=-1, maxval=1)
+          return env.step(state, action), ()
+        state, _ = jax.lax.scan(body, env.reset(key),
+                                jax.random.split(key, 100))
         return state.obs
-      return jax.jit(run)
+      return run
 
     keys = jax.random.split(jax.random.PRNGKey(0), s)
-    fns = {"vmap": (rollout(per_seed, jax.vmap(per_seed.step),
-                            jax.vmap(per_seed.reset)), keys),
-           "flat": (rollout(flat, flat.step, flat.reset),
-                    jax.random.PRNGKey(0))}
+    fns = {"vmap": (jax.jit(jax.vmap(rollout(per_seed))), keys),
+           "flat": (jax.jit(rollout(flat)), keys[0])}
     times = {}
     for name, (fn, key) in fns.items():
       jax.block_until_ready(fn(key))

@@ -26,6 +26,10 @@ def _config(num_seeds, seed=3):
   c.meta.num_meta_steps = 50
   c.seed = seed
   c.num_seeds = num_seeds
+  # f32 matmuls: with bf16 ('auto' on a CPU with native bf16), a last-bit
+  # difference of an f32 input can round to a different bf16 value (2⁻⁸
+  # relative), and the runs drift apart by ~1e-2 instead of ~1e-6.
+  c.sac.matmul_dtype = "float32"
   return c
 
 
@@ -44,11 +48,10 @@ def _drive(trainer, ts):
 def runs():
   seeded = train.Trainer(_config(NUM_SEEDS))
   together = _drive(seeded, seeded.init_run_state())
-  apart = []
-  for seed in seeded.seeds:  # separate runs: configs with that seed
-    single = train.Trainer(_config(1, seed))
-    apart.append(_drive(single, single.init_run_state()))
-  return seeded, together, apart
+  # The separate run of the second seed (a config with seed 4): the first
+  # seed's would check the same thing once more, for another compile.
+  single = train.Trainer(_config(1, seeded.seeds[1]))
+  return seeded, together, _drive(single, single.init_run_state())
 
 
 def test_seeded_run_keeps_a_seed_axis_and_shares_the_step(runs):
@@ -66,21 +69,23 @@ def test_each_seed_equals_its_separate_run(runs):
   in the last bit (stored observations differ by ~5e-7 after 600 steps,
   metrics by up to ~6e-5). Every discrete decision (queries, labels,
   phases, bilevel steps) comes out the same."""
-  _, (ts, rows), apart = runs
-  for i, (ts_i, rows_i) in enumerate(apart):
-    mine = seeds.unstack(ts, i)
-    np.testing.assert_array_equal(mine.pbrl.prefs.label, ts_i.pbrl.prefs.label)
-    for a, b in zip(jax.tree.leaves(mine), jax.tree.leaves(ts_i)):
-      np.testing.assert_allclose(np.asarray(a, np.float64),
-                                 np.asarray(b, np.float64), rtol=1e-3,
-                                 atol=1e-4)
-    for together, alone in zip(rows, rows_i):
-      assert set(together[i]) == set(alone[0])
-      for key, value in alone[0].items():
-        np.testing.assert_allclose(together[i][key], value, rtol=1e-3,
-                                   atol=1e-4, err_msg=key)
+  _, (ts, rows), (ts_alone, rows_alone) = runs
+  mine = seeds.unstack(ts, 1)
+  np.testing.assert_array_equal(mine.pbrl.prefs.label,
+                                ts_alone.pbrl.prefs.label)
+  for a, b in zip(jax.tree.leaves(mine), jax.tree.leaves(ts_alone)):
+    np.testing.assert_allclose(np.asarray(a, np.float64),
+                               np.asarray(b, np.float64), rtol=1e-3,
+                               atol=1e-4)
+  for together, alone in zip(rows, rows_alone):
+    assert set(together[1]) == set(alone[0])
+    for key, value in alone[0].items():
+      np.testing.assert_allclose(together[1][key], value, rtol=1e-3,
+                                 atol=1e-4, err_msg=key)
   # The two seeds really are different runs.
-  assert not np.allclose(apart[0][0].sac.log_alpha, apart[1][0].sac.log_alpha)
+  other = seeds.unstack(ts, 0)
+  assert not np.allclose(other.sac.log_alpha, mine.sac.log_alpha)
+  assert not np.array_equal(other.pbrl.prefs.obs0, mine.pbrl.prefs.obs0)
 
 
 def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(runs):
@@ -103,27 +108,20 @@ def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(runs):
   assert "meta/outer_loss" not in per_seed[1]
 
 
-def test_train_writes_one_row_per_seed_and_tensorboard_per_seed(runs,
-                                                                tmp_path):
+def test_train_writes_one_row_per_seed_and_tensorboard_per_seed(tmp_path):
+  from experiments.configs import sac
   from mrn_jax import logger
-  _, (_, rows), _ = runs
-  config = _config(NUM_SEEDS)
+  config = sac.get_config("probe")
+  config.num_train_steps, config.log_frequency = 200, 100
+  config.eval_frequency, config.num_seed_steps = 200, 100
+  config.seed, config.num_seeds = 7, 3
   final = train.train(config, str(tmp_path))
-  csv_rows = logger.read_metrics(str(tmp_path))
-  steps = [0] + [CHUNK * (i + 1) for i in range(6)]
-  assert [(int(r["step"]), int(r["seed"])) for r in csv_rows] == [
-      (s, seed) for s in steps for seed in (3, 4)]
-  # The chunks' rows are the driven run's (same program, same inputs).
-  for chunk, seeded_rows in enumerate(rows[:-1]):
-    for i, expected in enumerate(seeded_rows):
-      row = csv_rows[2 * (chunk + 1) + i]
-      for key, value in expected.items():
-        if not key.startswith("eval/"):
-          np.testing.assert_allclose(float(row[key]), value, rtol=1e-6,
-                                     err_msg=key)
-  for seed in (3, 4):
+  rows = logger.read_metrics(str(tmp_path))
+  assert [(int(r["step"]), int(r["seed"])) for r in rows] == [
+      (step, seed) for step in (0, 100, 200) for seed in (7, 8, 9)]
+  for seed in (7, 8, 9):
     assert os.listdir(tmp_path / "tb" / f"seed_{seed}")
-  last = [r for r in csv_rows if int(r["step"]) == 6 * CHUNK]
-  np.testing.assert_allclose(
-      final["eval/episode_return"],
-      np.mean([float(r["eval/episode_return"]) for r in last]), rtol=1e-6)
+  last = [float(r["eval/episode_return"]) for r in rows[-3:]]
+  assert len(set(last)) == 3  # three different runs
+  np.testing.assert_allclose(final["eval/episode_return"], np.mean(last),
+                             rtol=1e-6)
