@@ -266,12 +266,11 @@ def test_bf16_meta_update_matches_f32_meta_gradient():
                                  jnp.ones(10))
     boot = agent.bootstrap(state, batch.next_obs, batch.discount,
                            jax.random.PRNGKey(3))
-    _, _, out = meta.meta_update(
-        learner.params, learner.opt_state, state.critic_params,
-        meta.MetaBatch(batch.obs, batch.action, boot), prefs,
+    step = jax.jit(lambda rp, ro, cp: meta.meta_update(
+        rp, ro, cp, meta.MetaBatch(batch.obs, batch.action, boot), prefs,
         reward_apply=reward.mean_reward, critic_apply=agent.critic_apply,
-        reward_optimizer=reward.make_reward_optimizer(3e-4), inner_lr=5e-4)
-    return out
+        reward_optimizer=reward.make_reward_optimizer(3e-4), inner_lr=5e-4))
+    return step(learner.params, learner.opt_state, state.critic_params)[2]
 
   f32, bf16 = metrics("float32"), metrics("bfloat16")
   np.testing.assert_allclose(bf16["meta/grad_norm"], f32["meta/grad_norm"],
