@@ -33,6 +33,13 @@ def median_time(fn, repeats: int) -> float:
   return statistics.median(times)
 
 
+def write_json(path: str, results: dict) -> None:
+  """Writes ``results`` as sorted, indented JSON to ``path`` if it is set."""
+  if path:
+    with open(path, "w") as f:
+      json.dump(results, f, indent=1, sort_keys=True)
+
+
 def compiled_flops(compiled) -> float:
   """XLA's FLOP count of one call of a compiled program."""
   cost = compiled.cost_analysis()
@@ -231,9 +238,7 @@ def main(argv=None):
   print("\n| metric | value |\n|---|---|")
   for k in sorted(results):
     print(f"| {k} | {results[k]:.4g} |")
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(results, f, indent=1, sort_keys=True)
+  write_json(args.out, results)
   return results
 
 

@@ -23,13 +23,12 @@ stays a branch that runs only when an episode ends).
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import statistics
 import sys
 import time
 
 import jax
-import jax.numpy as jnp
 
 
 def make_trainer(algo: str, task: str, num_seeds: int):
@@ -129,9 +128,9 @@ def main(argv=None):
   results = {}
   chunk_times(args.algo, args.task, seeds, args.rounds, results)
   reset_cost(args.task, seeds, args.rounds, results)
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(results, f, indent=1, sort_keys=True)
+  sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+  import run  # benchmarks/run.py, beside this script
+  run.write_json(args.out, results)
   return 0
 
 

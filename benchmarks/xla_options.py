@@ -207,9 +207,9 @@ def main(argv=None):
       samples[name].append(run_option(name, args.repeats))
   results = summarise(samples)
   print_table(results)
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(results, f, indent=1, sort_keys=True)
+  sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+  import run  # benchmarks/run.py, beside this script
+  run.write_json(args.out, results)
   return 0
 
 

@@ -88,20 +88,20 @@ def make_evaluator(env, policy: Callable, episode_length: int,
       ret = ret + alive * state.reward
       if has_success:
         success = jnp.maximum(success, alive * state.metrics["success"])
-      trace = (q, state.reward, alive)
+      trace = (q, state.reward, alive) if score_q else ()
       alive = alive * (1.0 - state.done)
       return (state, ret, alive, success), trace
 
     zeros = jnp.zeros(state.reward.shape)
     carry = (state, zeros, jnp.ones_like(zeros), zeros)
-    (_, ret, _, success), (q, rewards, alive) = jax.lax.scan(
-        step, carry, None, length=episode_length)
+    (_, ret, _, success), trace = jax.lax.scan(step, carry, None,
+                                               length=episode_length)
     metrics = {"eval/episode_return": ret.mean(),
                "eval/episode_return_std": ret.std()}
     if has_success:
       metrics["eval/success"] = success.mean()
     if score_q:
-      metrics.update(q_errors(q, rewards, alive, discount))
+      metrics.update(q_errors(*trace, discount))
     return metrics
 
   return evaluate

@@ -39,6 +39,13 @@ def read_metrics(workdir: str, drop_timing: bool = True) -> list[dict]:
   return rows
 
 
+def seed_mean(per_seed: list[Mapping[str, float]]) -> dict:
+  """Each metric's mean over the seeds that have it."""
+  keys = sorted({k for m in per_seed for k in m})
+  return {k: sum(m[k] for m in per_seed if k in m) /
+          sum(k in m for m in per_seed) for k in keys}
+
+
 class RunDirError(ValueError):
   """The workdir cannot hold this run; the message says why."""
 
@@ -177,12 +184,10 @@ class RunLogger:
     """One row per seed (``per_seed`` in the order of ``seeds``)."""
     for seed, metrics in zip(self.seeds, per_seed):
       self.write(step, metrics, seed)
-    evals = [{k: v for k, v in m.items() if k.startswith("eval/")}
-             for m in per_seed]
-    if any(evals):
-      keys = set().union(*evals)
-      self.last_eval = {k: sum(e[k] for e in evals if k in e) /
-                        sum(k in e for e in evals) for k in keys}
+    evals = seed_mean([{k: v for k, v in m.items() if k.startswith("eval/")}
+                       for m in per_seed])
+    if evals:
+      self.last_eval = evals
 
   def write(self, step: int, metrics: Mapping[str, float],
             seed: int | None = None) -> None:

@@ -103,7 +103,7 @@ class PbRLPhases:
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
     feedback = self._feedback
     if trainer.num_seeds > 1:
-      feedback = seeds_lib.over_seeds(self._seed_feedback, 3, (0, None, 0))
+      feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
     self.feedback = jax.jit(feedback, donate_argnums=0)
 
   def init(self, key) -> PbRLState:
@@ -282,6 +282,12 @@ class PbRLPhases:
     return jax.lax.cond(active, lambda t: self._feedback(t, key, first),
                         lambda t: (t, idle), ts)
 
+  def labels_left(self, ts):
+    """Host booleans, one per seed: whether the seed has labels left."""
+    spent = jax.device_get(ts.pbrl.total_feedback)
+    spent = spent.reshape(self.trainer.num_seeds)
+    return spent < self.config.reward.max_feedback
+
   def feedback_args(self, ts, step: int):
     """The arguments of :attr:`feedback` for a session at ``step``, each
     seed's key a function of (its seed, step); seeded runs also pass which
@@ -291,8 +297,7 @@ class PbRLPhases:
             for s in self.trainer.seeds]
     if self.trainer.num_seeds == 1:
       return ts, keys[0], first
-    active = ts.pbrl.total_feedback < self.config.reward.max_feedback
-    return ts, jnp.stack(keys), first, active
+    return ts, jnp.stack(keys), first, jnp.asarray(self.labels_left(ts))
 
   def before_chunk(self, ts, step: int):
     """Runs a feedback session when one is due at ``step``; returns the new
@@ -303,8 +308,7 @@ class PbRLPhases:
     if step < self.unsup_end:
       return ts, none
     due = (step - self.unsup_end) % cfg.reward.num_interact == 0
-    active = jax.device_get(ts.pbrl.total_feedback).reshape(num_seeds) < (
-        cfg.reward.max_feedback)
+    active = self.labels_left(ts)
     if not due or not active.any():
       return ts, none
     ts, metrics = self.feedback(*self.feedback_args(ts, step))

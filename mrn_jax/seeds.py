@@ -42,12 +42,10 @@ def unstack(ts, index: int):
       env_steps=steps)
 
 
-def over_seeds(fn: Callable, num_rest: int, rest_axes=0):
-  """``fn(ts, *rest)`` vmapped over a seeded state and ``num_rest`` more
-  arguments (batched along ``rest_axes``: 0, None, or one per argument);
-  returns ``(seeded state, outputs with a leading seed axis)``."""
-  if not isinstance(rest_axes, (tuple, list)):
-    rest_axes = (rest_axes,) * num_rest
+def over_seeds(fn: Callable, rest_axes: tuple = ()):
+  """``fn(ts, *rest)`` vmapped over a seeded state and more arguments, one
+  ``vmap`` axis (0 or None) per argument in ``rest_axes``; returns
+  ``(seeded state, outputs with a leading seed axis)``."""
 
   def seeded(ts, *rest):
     state_axes = axes(ts)

@@ -101,8 +101,8 @@ def present_mean(metrics, present):
 
 
 # A chunk's metrics dict holds, under this key, how many iterations produced
-# each metric of ``switch_with_metrics``; ``host_metrics`` drops those with 0, so a
-# metric the chunk did not produce is left empty in metrics.csv and absent
+# each metric of ``switch_with_metrics``; ``host_metrics`` drops those with 0,
+# so a metric the chunk did not produce is left empty in metrics.csv and absent
 # from TensorBoard instead of logged as 0.
 PRESENT_KEY = "_present"
 
@@ -143,7 +143,7 @@ class Trainer:
             params, obs, action).min(0),  # the twin minimum SAC acts on
         discount=s.discount)
     self.evaluate = jax.jit(jax.vmap(evaluate) if seeded else evaluate)
-    chunk = seeds_lib.over_seeds(self._chunk, 0) if seeded else self._chunk
+    chunk = seeds_lib.over_seeds(self._chunk) if seeded else self._chunk
     self.train_chunk = jax.jit(chunk, donate_argnums=0)
     self.pbrl = None
     if config_lib.is_pbrl(config):
@@ -476,7 +476,7 @@ def train(config, workdir: str, *, progress_bar=None,
     last = log.last_rows()
     if complete:
       _say(f"the run in {workdir} is complete ({step} steps)")
-      return _seed_mean(last)
+      return logger_lib.seed_mean(last)
     if restored is None:
       with watchdog.watch("eval", 0, "evaluation at step 0"):
         last = trainer.run_eval(ts, 0)
@@ -523,7 +523,7 @@ def train(config, workdir: str, *, progress_bar=None,
       log.advance(config.log_frequency, config.log_frequency / elapsed)
       last = per_seed
       if on_log is not None:
-        on_log(step, _seed_mean(per_seed))
+        on_log(step, logger_lib.seed_mean(per_seed))
       if (config.checkpoint_frequency and
           step % config.checkpoint_frequency == 0):
         ckpt.save(step, ts)
@@ -533,12 +533,4 @@ def train(config, workdir: str, *, progress_bar=None,
     watchdog.stop()
     if log is not None:
       log.close()
-  return _seed_mean(last)
-
-
-def _seed_mean(per_seed: list[dict]) -> dict:
-  """The mean over seeds of each metric (the one seed's own values if
-  there is one)."""
-  keys = {k for m in per_seed for k in m}
-  return {k: float(np.mean([m[k] for m in per_seed if k in m]))
-          for k in sorted(keys)}
+  return logger_lib.seed_mean(last)
