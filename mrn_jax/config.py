@@ -139,4 +139,10 @@ def _validate_pbrl(config, task_config) -> None:
          f"({config.log_frequency})")
   if config.algo == "mrn":
     _positive_int(config, "meta.num_meta_steps")
+    n, chunk = config.meta.num_meta_steps, config.log_frequency
+    _check(n % config.num_envs == 0, "meta.num_meta_steps",
+           f"{n} must be a multiple of num_envs ({config.num_envs})")
+    _check(n % chunk == 0 or chunk % n == 0, "meta.num_meta_steps",
+           f"{n} must divide or be a multiple of log_frequency ({chunk}): a "
+           "bilevel step runs at the end of a block of the chunk")
     _check(config.meta.outer_weight >= 0, "meta.outer_weight", "must be >= 0")

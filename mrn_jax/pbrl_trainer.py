@@ -137,14 +137,21 @@ class PbRLPhases:
     return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
                                                  true_reward))
 
-  def update_branches(self, ts):
+  def update_branches(self, ts, with_meta: bool = True):
+    """The update switch's branches and index at ``ts.env_steps``.
+
+    ``with_meta`` false leaves out MRN's bilevel branch: the train chunk's
+    scan runs without it and gives it only the last iteration of each
+    ``num_meta_steps`` block (:meth:`meta_block_iterations`), where a
+    bilevel step is due.
+    """
     step = ts.env_steps
     cfg = self.config
     index = jnp.where(step < cfg.num_seed_steps, 0,
                       jnp.where(step < self.unsup_end, 1, 2))
     branches = [lambda t, k: (t, {}), self._unsup_update,
                 lambda t, k: self.trainer.sac_updates(t, k, False)]
-    if self.is_mrn:
+    if self.is_mrn and with_meta:
       # The switch index depends on the step alone, so under the seed vmap
       # (train.py, ``num_seeds``) it stays unbatched and the switch stays a
       # switch; whether each seed still has labels is decided inside.
@@ -155,6 +162,23 @@ class PbRLPhases:
           self.meta_active(t).astype(jnp.int32), branches[2:3] + [
               self._meta_update], t, k))
     return branches, index
+
+  def meta_block_iterations(self) -> int | None:
+    """MRN: iterations per block of the chunk, the last of which may run
+    the bilevel step (a crossing of a multiple of ``num_meta_steps`` falls
+    there when chunks start at multiples of ``log_frequency``; config
+    validation makes one divide the other). None for PEBBLE.
+
+    The bilevel step writes ψ and the relabel writes the buffer's reward
+    column; inside every iteration's ``lax.switch`` they made XLA copy ψ,
+    its Adam moments and the reward column on every iteration (about
+    1.8 ms per step at 256×2, ``benchmarks/train_speed.py``), so the chunk
+    peels them out of the scan.
+    """
+    if not self.is_mrn:
+      return None
+    cfg = self.config
+    return min(cfg.meta.num_meta_steps, cfg.log_frequency) // cfg.num_envs
 
   def meta_active(self, ts):
     """Whether MRN's bilevel step runs when due: labels spent, some left."""

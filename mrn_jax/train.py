@@ -93,6 +93,16 @@ def switch_with_metrics(index, branches, *operands):
       index, [full(b, set(s)) for b, s in zip(branches, shapes)], *operands)
 
 
+def _set_last_row(rows: dict, last: dict, length: int) -> dict:
+  """``rows`` (each (length,)) with the last row set from ``last``; a key
+  only ``last`` has is 0 in the other rows."""
+  out = {k: v for k, v in rows.items()}
+  for k, v in last.items():
+    column = out.get(k, jnp.zeros((length,), jnp.float32))
+    out[k] = column.at[-1].set(jnp.asarray(v, column.dtype))
+  return out
+
+
 def present_mean(metrics, present):
   """Means of stacked per-iteration metrics over the iterations that
   produced them (0 where none did; see :data:`PRESENT_KEY`)."""
@@ -241,8 +251,13 @@ class Trainer:
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
     return ts.replace(sac=sac_state), jax.tree.map(jnp.mean, metrics)
 
-  def _update(self, ts: TrainState, key):
-    """The update of this iteration, chosen by phase; returns a mask too."""
+  def _update(self, ts: TrainState, key, peeled=None, with_meta=False):
+    """The update of this iteration, chosen by phase; returns a mask too.
+
+    With ``peeled`` (traced) true the iteration runs none: its update is
+    run after the scan by :meth:`_peeled_update` (``with_meta``: MRN's
+    bilevel branch is in the switch, and the relabel after it).
+    """
     step = ts.env_steps
     seeding = step < self.config.num_seed_steps
     if self.pbrl is None:
@@ -250,22 +265,61 @@ class Trainer:
                   lambda t, k: self.sac_updates(t, k, use_true_reward=True)]
       index = jnp.where(seeding, 0, 1)
     else:
-      branches, index = self.pbrl.update_branches(ts)
+      branches, index = self.pbrl.update_branches(ts, with_meta)
+    if peeled is not None:
+      index = jnp.where(peeled, 0, index)
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
-    if self.pbrl is not None:
+    if with_meta:
       ts = self.pbrl.after_update(ts, index)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
-  def _iteration(self, ts: TrainState, _):
+  def _iteration(self, ts: TrainState, peeled):
     key, env_key, update_key = jax.random.split(ts.key, 3)
     ts = self._env_step(ts.replace(key=key), env_key)
-    ts, metrics, present, updated = self._update(ts, update_key)
+    ts, metrics, present, updated = self._update(ts, update_key, peeled)
     ts = ts.replace(env_steps=ts.env_steps + self.config.num_envs)
-    return ts, (metrics, present, updated)
+    return ts, (metrics, present, updated, update_key)
+
+  def _peeled_update(self, ts: TrainState, key):
+    """The update of a block's last iteration (its env step is done), at
+    the step that iteration saw, with MRN's bilevel branch and relabel."""
+    end = ts.env_steps
+    ts, metrics, present, updated = self._update(
+        ts.replace(env_steps=end - self.config.num_envs), key,
+        with_meta=True)
+    return ts.replace(env_steps=end), (metrics, present, updated)
+
+  def _iterations(self, ts: TrainState):
+    """The chunk's scan; per-iteration (metrics, present, updated).
+
+    For MRN, a scan of blocks of :meth:`PbRLPhases.meta_block_iterations`
+    iterations: the scan inside a block has no bilevel branch, and the
+    block's last update runs after it (:meth:`_peeled_update`), with the
+    key and step it would have had, so the result is the same as one scan
+    whose every switch has the bilevel branch.
+    """
+    n = self.iterations_per_chunk
+    block = None if self.pbrl is None else self.pbrl.meta_block_iterations()
+    if block is None:
+      ts, (metrics, present, updated, _) = jax.lax.scan(
+          self._iteration, ts, None, length=n)
+      return ts, (metrics, present, updated)
+    peeled = jnp.arange(block) == block - 1
+
+    def one_block(ts, _):
+      ts, (metrics, present, updated, keys) = jax.lax.scan(
+          self._iteration, ts, peeled)
+      ts, last = self._peeled_update(ts, keys[-1])
+      rows = (metrics, present, {"u": updated})
+      lasts = (last[0], last[1], {"u": last[2]})
+      merged = tuple(_set_last_row(r, l, block) for r, l in zip(rows, lasts))
+      return ts, (merged[0], merged[1], merged[2]["u"])
+
+    ts, stacked = jax.lax.scan(one_block, ts, None, length=n // block)
+    return ts, jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), stacked)
 
   def _chunk(self, ts: TrainState):
-    ts, (metrics, present, updated) = jax.lax.scan(
-        self._iteration, ts, None, length=self.iterations_per_chunk)
+    ts, (metrics, present, updated) = self._iterations(ts)
     counts = {k: p.sum() for k, p in present.items()}
     metrics = present_mean(metrics, present)
     if "meta/outer_loss" in present:
