@@ -33,6 +33,18 @@ _CONFIG = config_flags.DEFINE_config_file(
     lock_config=True)
 _WORKDIR = flags.DEFINE_string("workdir", "runs/demo",
                                "run directory (resumed if it has checkpoints)")
+_DISTRIBUTED = flags.DEFINE_bool(
+    "distributed", False, "join a multi-process run with "
+    "jax.distributed.initialize (coordinator, process count and id from the "
+    "cluster's environment, e.g. Slurm, unless given below); process i "
+    "trains its share of num_seeds in <workdir>/process_<i>")
+_COORDINATOR = flags.DEFINE_string(
+    "coordinator", "", "host:port of process 0 (implies --distributed)")
+_NUM_PROCESSES = flags.DEFINE_integer("num_processes", 0,
+                                      "processes in the run (0: from the "
+                                      "environment)")
+_PROCESS_ID = flags.DEFINE_integer("process_id", -1, "this process's id "
+                                   "(-1: from the environment)")
 _CACHE = flags.DEFINE_string(
     "compilation_cache", os.path.expanduser("~/.cache/mrn_jax/xla"),
     "persistent XLA compilation cache directory ('' disables it)")
@@ -71,20 +83,32 @@ def _run(argv):
   if _CACHE.value:
     jax.config.update("jax_compilation_cache_dir", _CACHE.value)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-  from mrn_jax import checkpoint, config as config_lib, logger, summary, train
-  config = _CONFIG.value
+  from mrn_jax import checkpoint, config as config_lib, hosts, logger
+  from mrn_jax import summary, train
+  config, workdir = _CONFIG.value, _WORKDIR.value
   try:
     config_lib.validate(config)
   except config_lib.ConfigError as e:
     _fail(e, 2)
+  process, num_processes = 0, 1
+  if _DISTRIBUTED.value or _COORDINATOR.value:
+    process, num_processes = hosts.initialize(
+        _COORDINATOR.value, _NUM_PROCESSES.value, _PROCESS_ID.value)
+    try:
+      config = hosts.process_config(config, process, num_processes)
+    except ValueError as e:
+      _fail(e, 2)
+    workdir = hosts.process_workdir(workdir, process, num_processes)
+    print(f"mrn_jax: process {process} of {num_processes}: seeds "
+          f"{config.seed}-{config.seed + config.num_seeds - 1}", flush=True)
   from mrn_jax.rl import networks
   dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
   dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
   print(f"mrn_jax: {config.algo} on {config.task}, {config.num_train_steps} "
         f"steps, {dtype} matmuls (sac.matmul_dtype={config.sac.matmul_dtype}),"
-        f" workdir {_WORKDIR.value}", flush=True)
+        f" workdir {workdir}", flush=True)
   try:
-    final = train.train(config, _WORKDIR.value)
+    final = train.train(config, workdir)
   except (config_lib.ConfigError, logger.RunDirError,
           checkpoint.CheckpointError) as e:
     _fail(e, 2)  # bad input, found before compiling
@@ -93,7 +117,11 @@ def _run(argv):
   except train.Interrupted as e:
     print(f"mrn_jax: {e}", file=sys.stderr, flush=True)
     sys.exit(128 + e.signum)  # 130 for SIGINT, 143 for SIGTERM
-  print(summary.format_summary(config, final, _WORKDIR.value), flush=True)
+  print(summary.format_summary(config, final, workdir), flush=True)
+  hosts.barrier("mrn-train: every process's seeds are done")
+  if num_processes > 1 and process == 0:
+    print(f"mrn_jax: all {num_processes} processes are done; runs in "
+          f"{_WORKDIR.value}/process_*", flush=True)
 
 
 def _fail(error, code: int):

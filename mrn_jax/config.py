@@ -56,6 +56,9 @@ def validate(config) -> None:
     raise ConfigError(f"config.env_overrides: {e}") from None
   if "num_seeds" in config:
     _positive_int(config, "num_seeds")
+  if "num_devices" in config:
+    _check(isinstance(config.num_devices, int) and config.num_devices >= 0,
+           "num_devices", "must be an int >= 0 (0: all local devices)")
   for field in ("num_envs", "num_train_steps", "batch_size", "updates_per_step",
                 "eval_frequency", "num_eval_episodes", "log_frequency",
                 "sac.hidden_dim", "sac.hidden_depth",

@@ -30,8 +30,6 @@ import jax.numpy as jnp
 from mrn_jax import meta, pebble, replay, reward
 from mrn_jax import seeds as seeds_lib, train as train_lib
 
-META_BRANCH = 3  # index of MRN's bilevel step in update_branches' switch
-
 
 @flax.struct.dataclass
 class PbRLState:
@@ -104,7 +102,8 @@ class PbRLPhases:
     feedback = self._feedback
     if trainer.num_seeds > 1:
       feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
-    self.feedback = jax.jit(feedback, donate_argnums=0)
+    self.feedback = jax.jit(trainer.placement.wrap(feedback),
+                            donate_argnums=0)
 
   def init(self, key) -> PbRLState:
     t, r = self.trainer, self.config.reward
@@ -137,96 +136,116 @@ class PbRLPhases:
     return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
                                                  true_reward))
 
-  def update_branches(self, ts, with_meta: bool = True):
-    """The update switch's branches and index at ``ts.env_steps``.
-
-    ``with_meta`` false leaves out MRN's bilevel branch: the train chunk's
-    scan runs without it and gives it only the last iteration of each
-    ``num_meta_steps`` block (:meth:`meta_block_iterations`), where a
-    bilevel step is due.
-    """
+  def update_branches(self, ts):
+    """The update switch's branches and index at ``ts.env_steps``: none
+    (seed steps), or SAC updates (:meth:`_sac_updates`). MRN's bilevel step
+    is not among them: see :meth:`bilevel_update`."""
     step = ts.env_steps
-    cfg = self.config
-    index = jnp.where(step < cfg.num_seed_steps, 0,
-                      jnp.where(step < self.unsup_end, 1, 2))
-    branches = [lambda t, k: (t, {}), self._unsup_update,
-                lambda t, k: self.trainer.sac_updates(t, k, False)]
-    if self.is_mrn and with_meta:
-      # The switch index depends on the step alone, so under the seed vmap
-      # (train.py, ``num_seeds``) it stays unbatched and the switch stays a
-      # switch; whether each seed still has labels is decided inside.
-      n = cfg.meta.num_meta_steps
-      crosses = (step // n) != ((step + cfg.num_envs) // n)
-      index = jnp.where((index == 2) & crosses, META_BRANCH, index)
-      branches.append(lambda t, k: train_lib.switch_with_metrics(
-          self.meta_active(t).astype(jnp.int32), branches[2:3] + [
-              self._meta_update], t, k))
+    index = jnp.where(step < self.config.num_seed_steps, 0, 1)
+    unsup = step < self.unsup_end
+    branches = [lambda t, k: (t, {}),
+                lambda t, k: self._sac_updates(t, k, unsup)]
     return branches, index
 
   def meta_block_iterations(self) -> int | None:
-    """MRN: iterations per block of the chunk, the last of which may run
-    the bilevel step (a crossing of a multiple of ``num_meta_steps`` falls
-    there when chunks start at multiples of ``log_frequency``; config
-    validation makes one divide the other). None for PEBBLE.
+    """MRN: iterations per block of the train chunk; a bilevel step is due
+    only in a block's last iteration (a step count crosses a multiple of
+    ``num_meta_steps`` there, since chunks start at multiples of
+    ``log_frequency`` and config validation makes one divide the other).
+    None for PEBBLE.
 
-    The bilevel step writes ψ and the relabel writes the buffer's reward
-    column; inside every iteration's ``lax.switch`` they made XLA copy ψ,
-    its Adam moments and the reward column on every iteration (about
-    1.8 ms per step at 256×2, ``benchmarks/train_speed.py``), so the chunk
-    peels them out of the scan.
+    The chunk runs a block's iterations in a scan whose switch has no
+    bilevel branch, and that last update after it (:meth:`bilevel_update`):
+    the bilevel step writes ψ and the relabel writes the buffer's reward
+    column, and inside every iteration's ``lax.switch`` they made XLA copy
+    ψ, its Adam moments and the reward column on every iteration (1.2–1.8 s
+    per 1000 steps at 256×2, ``benchmarks/train_speed.py``).
     """
     if not self.is_mrn:
       return None
     cfg = self.config
     return min(cfg.meta.num_meta_steps, cfg.log_frequency) // cfg.num_envs
 
+  def meta_due(self, ts):
+    """MRN: whether this iteration's update is a bilevel step (if the seed
+    still has labels, :meth:`meta_active`): the SAC phase, and the step
+    crosses a multiple of ``num_meta_steps``. It depends on the step alone,
+    so under the seed vmap (``num_seeds``) it stays unbatched and its switch
+    stays a switch."""
+    cfg = self.config
+    step, n = ts.env_steps, cfg.meta.num_meta_steps
+    crosses = (step // n) != ((step + cfg.num_envs) // n)
+    return self.is_mrn & crosses & (step >= self.unsup_end)
+
   def meta_active(self, ts):
     """Whether MRN's bilevel step runs when due: labels spent, some left."""
     spent = ts.pbrl.total_feedback
     return (spent > 0) & (spent < self.config.reward.max_feedback)
 
-  def after_update(self, ts, index):
-    """MRN: relabels the buffer with the new ψ where the bilevel step ran.
+  def bilevel_update(self, ts, key):
+    """MRN: the update of an iteration whose bilevel step is due
+    (:meth:`meta_due`; none otherwise): the bilevel step where the seed has
+    labels left, else SAC updates; then the relabel with the new ψ.
 
-    Outside the ``lax.switch`` of :meth:`update_branches` on purpose: a
-    branch that writes the buffer makes XLA copy its reward column (4 MB per
-    1M transitions) every iteration, bilevel step or not.
+    Returns ``(ts, metrics, present, updated)``, as the train chunk's
+    per-iteration switch does. The relabel runs after the switch: a branch
+    that writes the buffer makes XLA copy its reward column.
     """
-    if not self.is_mrn:
-      return ts
-    return ts.replace(buffer=replay.relabel(
+    due = self.meta_due(ts)
+    sac_or_bilevel = lambda t, k: train_lib.switch_with_metrics(
+        self.meta_active(t).astype(jnp.int32),
+        [lambda t, k: self.trainer.sac_updates(t, k, False),
+         self._meta_update], t, k)
+    ts, metrics, present = train_lib.switch_with_metrics(
+        due.astype(jnp.int32), [lambda t, k: (t, {}), sac_or_bilevel], ts,
+        key)
+    ts = ts.replace(buffer=replay.relabel(
         ts.buffer, self.reward_fn(ts.pbrl.reward.params),
-        active=(index == META_BRANCH) & self.meta_active(ts)))
+        active=due & self.meta_active(ts)))
+    return ts, metrics, present, due.astype(jnp.float32)
 
-  def _unsup_update(self, ts, key):
-    """``updates_per_step`` SAC updates on PEBBLE's normalised k-NN
-    state-entropy reward."""
+  def _sac_updates(self, ts, key, unsup):
+    """``updates_per_step`` SAC updates on the buffer's learned reward, or
+    in the unsupervised phase (``unsup``, traced) on PEBBLE's normalised
+    k-NN state-entropy reward.
+
+    One branch for both phases, with a ``lax.cond`` around the reward
+    alone: two switch branches that each ran a SAC update compiled it
+    twice, and made XLA copy SAC's parameters and Adam moments on every
+    iteration (0.6 s per 1000 steps at 256×2).
+    """
     cfg = self.config
+
+    def intrinsic(batch, stats):
+      return pebble.state_entropy_reward(batch.obs, ts.buffer.obs,
+                                         ts.buffer.size, stats,
+                                         k=cfg.unsup.knn_k)
 
     def one(carry, k):
       sac_state, stats = carry
       sample_key, update_key = jax.random.split(k)
       batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                             cfg.sac.discount)
-      intrinsic, stats = pebble.state_entropy_reward(
-          batch.obs, ts.buffer.obs, ts.buffer.size, stats, k=cfg.unsup.knn_k)
+      rewards, stats = jax.lax.cond(unsup, intrinsic,
+                                    lambda b, s: (b.reward, s), batch, stats)
       sac_state, metrics = self.trainer.sac.update(
-          sac_state, batch._replace(reward=intrinsic), update_key)
+          sac_state, batch._replace(reward=rewards), update_key)
       return (sac_state, stats), {**metrics,
-                                  "training/intrinsic_reward": intrinsic.mean()}
+                                  "training/intrinsic_reward": rewards.mean()}
 
     keys = jax.random.split(key, cfg.updates_per_step)
     (sac_state, stats), metrics = jax.lax.scan(
         one, (ts.sac, ts.pbrl.entropy_stats), keys)
     ts = ts.replace(sac=sac_state,
                     pbrl=ts.pbrl.replace(entropy_stats=stats))
-    return ts, jax.tree.map(jnp.mean, metrics)
+    present = {"training/intrinsic_reward": unsup.astype(jnp.float32)}
+    return ts, jax.tree.map(jnp.mean, metrics), present
 
   def _meta_update(self, ts, key):
     """MRN's bilevel step in place of the first of this iteration's
     ``updates_per_step`` updates; the others are ordinary SAC updates on the
     new reward (computed on their batches: the buffer is relabelled after
-    the switch, :meth:`after_update`)."""
+    the switch, :meth:`bilevel_update`)."""
     bilevel_key, rest_key = jax.random.split(key)
     ts, metrics = self._bilevel_step(ts, bilevel_key)
     n = self.config.updates_per_step
@@ -249,13 +268,14 @@ class PbRLPhases:
     prefs = meta.PreferenceBatch(recent.obs0, recent.action0, recent.obs1,
                                  recent.action1, recent.label, recent.weight)
     learner = ts.pbrl.reward
-    params, opt_state, sac_state, metrics = bilevel_sac_step(
-        self.trainer.sac, self.optimizer, learner.params, learner.opt_state,
-        ts.sac, batch, prefs, boot_key, update_key,
-        inner_lr=cfg.sac.critic_lr, outer_weight=cfg.meta.outer_weight)
+    with jax.named_scope("bilevel_step"):  # tests/test_train_invariants.py
+      params, opt_state, sac_state, metrics = bilevel_sac_step(
+          self.trainer.sac, self.optimizer, learner.params, learner.opt_state,
+          ts.sac, batch, prefs, boot_key, update_key,
+          inner_lr=cfg.sac.critic_lr, outer_weight=cfg.meta.outer_weight)
     pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
                                                   opt_state=opt_state))
-    ts = ts.replace(sac=sac_state, pbrl=pbrl)  # relabel: after_update
+    ts = ts.replace(sac=sac_state, pbrl=pbrl)  # relabel: bilevel_update
     return ts, metrics
 
   def chunk_metrics(self, ts) -> dict:

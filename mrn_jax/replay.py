@@ -120,5 +120,6 @@ def relabel(buffer: ReplayBuffer, reward_fn: Callable, chunk_size: int = 4096,
     return jax.lax.dynamic_update_slice_in_dim(rewards, new, start, 0)
 
   num_chunks = jnp.where(active, (buffer.size + chunk - 1) // chunk, 0)
-  return buffer.replace(
-      reward=jax.lax.fori_loop(0, num_chunks, one, buffer.reward))
+  with jax.named_scope("relabel"):
+    rewards = jax.lax.fori_loop(0, num_chunks, one, buffer.reward)
+  return buffer.replace(reward=rewards)

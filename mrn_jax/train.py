@@ -35,7 +35,8 @@ import numpy as np
 import optax
 
 from mrn_jax import config as config_lib
-from mrn_jax import envs, evaluation, replay, seeds as seeds_lib
+from mrn_jax import devices as devices_lib, envs, evaluation, replay
+from mrn_jax import seeds as seeds_lib
 from mrn_jax.rl import sac as sac_lib
 
 NUM_RECENT_RETURNS = 10  # training episodes averaged for the teacher's margin
@@ -93,14 +94,21 @@ def switch_with_metrics(index, branches, *operands):
       index, [full(b, set(s)) for b, s in zip(branches, shapes)], *operands)
 
 
-def _set_last_row(rows: dict, last: dict, length: int) -> dict:
-  """``rows`` (each (length,)) with the last row set from ``last``; a key
-  only ``last`` has is 0 in the other rows."""
-  out = {k: v for k, v in rows.items()}
-  for k, v in last.items():
-    column = out.get(k, jnp.zeros((length,), jnp.float32))
-    out[k] = column.at[-1].set(jnp.asarray(v, column.dtype))
-  return out
+def _merge_last_row(rows, last, length: int):
+  """Per-iteration ``(metrics, present, updated)`` (each (length,)) with
+  the last iteration's update run after the scan (``last``: one row of
+  each, where present) merged into their last row."""
+  metrics, present, updated = rows
+  last_metrics, last_present, last_updated = last
+  metrics, present = dict(metrics), dict(present)
+  for k, value in last_metrics.items():
+    taken = last_present[k] > 0
+    zeros = jnp.zeros((length,), jnp.float32)
+    column, seen = metrics.get(k, zeros), present.get(k, zeros)
+    metrics[k] = column.at[-1].set(jnp.where(taken, value, column[-1]))
+    present[k] = seen.at[-1].set(jnp.maximum(seen[-1], last_present[k]))
+  updated = updated.at[-1].set(jnp.maximum(updated[-1], last_updated))
+  return metrics, present, updated
 
 
 def present_mean(metrics, present):
@@ -154,7 +162,11 @@ class Trainer:
         discount=s.discount)
     self.evaluate = jax.jit(jax.vmap(evaluate) if seeded else evaluate)
     chunk = seeds_lib.over_seeds(self._chunk) if seeded else self._chunk
-    self.train_chunk = jax.jit(chunk, donate_argnums=0)
+    # The seed axis (or with one seed the env axis) over the local devices.
+    self.placement = devices_lib.Placement(
+        self.num_seeds, config.num_envs,
+        devices_lib.local_devices(config.get("num_devices", 0)))
+    self.train_chunk = jax.jit(self.placement.wrap(chunk), donate_argnums=0)
     self.pbrl = None
     if config_lib.is_pbrl(config):
       from mrn_jax import pbrl_trainer  # the preference learning phases
@@ -166,7 +178,8 @@ class Trainer:
     with ``num_seeds`` > 1 those of every seed, stacked on a leading axis
     (:mod:`mrn_jax.seeds`), each the state a separate run would start from."""
     states = [self.init_state(jax.random.PRNGKey(s)) for s in self.seeds]
-    return states[0] if self.num_seeds == 1 else seeds_lib.stack(states)
+    ts = states[0] if self.num_seeds == 1 else seeds_lib.stack(states)
+    return self.placement.put(ts)
 
   def init_state(self, key) -> TrainState:
     sac_key, env_key, pbrl_key, key = jax.random.split(key, 4)
@@ -251,12 +264,11 @@ class Trainer:
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
     return ts.replace(sac=sac_state), jax.tree.map(jnp.mean, metrics)
 
-  def _update(self, ts: TrainState, key, peeled=None, with_meta=False):
+  def _update(self, ts: TrainState, key, peeled=None):
     """The update of this iteration, chosen by phase; returns a mask too.
 
-    With ``peeled`` (traced) true the iteration runs none: its update is
-    run after the scan by :meth:`_peeled_update` (``with_meta``: MRN's
-    bilevel branch is in the switch, and the relabel after it).
+    With ``peeled`` (traced) true and MRN's bilevel step due, it runs none:
+    :meth:`_iterations` runs that update after the block's scan.
     """
     step = ts.env_steps
     seeding = step < self.config.num_seed_steps
@@ -265,12 +277,10 @@ class Trainer:
                   lambda t, k: self.sac_updates(t, k, use_true_reward=True)]
       index = jnp.where(seeding, 0, 1)
     else:
-      branches, index = self.pbrl.update_branches(ts, with_meta)
+      branches, index = self.pbrl.update_branches(ts)
     if peeled is not None:
-      index = jnp.where(peeled, 0, index)
+      index = jnp.where(peeled & self.pbrl.meta_due(ts), 0, index)
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
-    if with_meta:
-      ts = self.pbrl.after_update(ts, index)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
   def _iteration(self, ts: TrainState, peeled):
@@ -280,23 +290,15 @@ class Trainer:
     ts = ts.replace(env_steps=ts.env_steps + self.config.num_envs)
     return ts, (metrics, present, updated, update_key)
 
-  def _peeled_update(self, ts: TrainState, key):
-    """The update of a block's last iteration (its env step is done), at
-    the step that iteration saw, with MRN's bilevel branch and relabel."""
-    end = ts.env_steps
-    ts, metrics, present, updated = self._update(
-        ts.replace(env_steps=end - self.config.num_envs), key,
-        with_meta=True)
-    return ts.replace(env_steps=end), (metrics, present, updated)
-
   def _iterations(self, ts: TrainState):
     """The chunk's scan; per-iteration (metrics, present, updated).
 
-    For MRN, a scan of blocks of :meth:`PbRLPhases.meta_block_iterations`
-    iterations: the scan inside a block has no bilevel branch, and the
-    block's last update runs after it (:meth:`_peeled_update`), with the
-    key and step it would have had, so the result is the same as one scan
-    whose every switch has the bilevel branch.
+    For MRN, a scan over blocks of :meth:`PbRLPhases.meta_block_iterations`
+    iterations: a block's scan has no bilevel branch, and where the bilevel
+    step is due in its last iteration, that update runs after the scan
+    (:meth:`PbRLPhases.bilevel_update`), with the key and step it would
+    have had. The result is the same as that of one scan whose every
+    iteration could run the bilevel step, without its cost.
     """
     n = self.iterations_per_chunk
     block = None if self.pbrl is None else self.pbrl.meta_block_iterations()
@@ -305,18 +307,19 @@ class Trainer:
           self._iteration, ts, None, length=n)
       return ts, (metrics, present, updated)
     peeled = jnp.arange(block) == block - 1
+    num_envs = self.config.num_envs
 
     def one_block(ts, _):
       ts, (metrics, present, updated, keys) = jax.lax.scan(
           self._iteration, ts, peeled)
-      ts, last = self._peeled_update(ts, keys[-1])
-      rows = (metrics, present, {"u": updated})
-      lasts = (last[0], last[1], {"u": last[2]})
-      merged = tuple(_set_last_row(r, l, block) for r, l in zip(rows, lasts))
-      return ts, (merged[0], merged[1], merged[2]["u"])
+      end = ts.env_steps
+      ts, *last = self.pbrl.bilevel_update(
+          ts.replace(env_steps=end - num_envs), keys[-1])
+      rows = _merge_last_row((metrics, present, updated), last, block)
+      return ts.replace(env_steps=end), rows
 
-    ts, stacked = jax.lax.scan(one_block, ts, None, length=n // block)
-    return ts, jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), stacked)
+    ts, rows = jax.lax.scan(one_block, ts, None, length=n // block)
+    return ts, jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), rows)
 
   def _chunk(self, ts: TrainState):
     ts, (metrics, present, updated) = self._iterations(ts)
@@ -500,12 +503,14 @@ def train(config, workdir: str, *, progress_bar=None,
   config_lib.validate(config)
   logger_lib.check_workdir(workdir, config)
   trainer = Trainer(config)
+  if trainer.placement.active:
+    _say(f"sharding: {trainer.placement.describe()}")
   bar = config.progress_bar if progress_bar is None else progress_bar
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   ts = trainer.init_run_state()
   restored = ckpt.restore_latest(ts)
   if restored is not None:
-    ts = restored
+    ts = trainer.placement.put(restored)
   step = int(ts.env_steps)
   if restored is not None:
     _say(f"resuming from the checkpoint at step {step} "

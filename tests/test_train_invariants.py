@@ -240,33 +240,31 @@ def test_chunk_does_not_copy_the_reward_column_each_iteration(run):
   assert copies == []
 
 
-def _switch_trip_counts(jaxpr, branches: int, trips: int = 1) -> list[int]:
-  """How many times per call each ``branches``-way switch in ``jaxpr`` runs
-  (the product of the lengths of the scans around it)."""
-  counts = []
+def _trip_counts(jaxpr, scope: str, trips: int = 1) -> set[int]:
+  """How many times per call the ops under ``jax.named_scope(scope)`` in
+  ``jaxpr`` run: the products of the lengths of the scans around them."""
+  counts = set()
   for eqn in jaxpr.eqns:
-    if eqn.primitive.name == "cond" and len(eqn.params["branches"]) == branches:
-      counts.append(trips)
+    if scope in str(eqn.source_info.name_stack):
+      counts.add(trips)
     inner = trips * eqn.params["length"] if eqn.primitive.name == "scan" else (
         trips)
     for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-      counts += _switch_trip_counts(sub, branches, inner)
+      counts |= _trip_counts(sub, scope, inner)
   return counts
 
 
-def test_bilevel_switch_runs_once_per_block_not_per_iteration(run):
-  """MRN's bilevel branch in every iteration's switch (and the relabel after
-  it) made XLA copy ψ, its Adam moments and the reward column on every
-  iteration: MRN ran at 0.78× SAC's steps/s at 256×2. The chunk now scans
-  blocks of ``num_meta_steps / num_envs`` iterations whose switch has no
-  bilevel branch, and runs the block's last update, bilevel branch and all,
-  after the block's scan."""
+def test_bilevel_step_and_relabel_run_once_per_block_not_per_iteration(run):
+  """MRN's bilevel branch in every iteration's switch, and the relabel
+  after it, made XLA copy ψ, its Adam moments and the reward column on
+  every iteration: MRN ran at 0.78× SAC's steps/s at 256×2. The chunk now
+  scans blocks of ``num_meta_steps / num_envs`` iterations whose switch has
+  no bilevel branch, and runs a block's last update, where the bilevel step
+  is due, after the block's scan."""
   trainer = run[0]
   ts = trainer.init_state(jax.random.PRNGKey(1))
   jaxpr = jax.make_jaxpr(trainer._chunk)(ts).jaxpr
   block = trainer.config.meta.num_meta_steps // NUM_ENVS
-  # The four-way switch (none / unsup / SAC / bilevel): once per block, and
-  # the three-way one of the other iterations in every iteration.
-  assert _switch_trip_counts(jaxpr, 4) == [ITERATIONS // block]
-  assert _switch_trip_counts(jaxpr, 3) == [ITERATIONS]
+  assert _trip_counts(jaxpr, "bilevel_step") == {ITERATIONS // block}
+  assert _trip_counts(jaxpr, "relabel") == {ITERATIONS // block}
   assert trainer.pbrl.meta_block_iterations() == block

@@ -14,6 +14,7 @@ def get_config():
   c.env_overrides = config_dict.ConfigDict()  # fields of the task's default_config() to replace
   c.seed = 0  # PRNG seed of the whole run (of its first seed with num_seeds > 1)
   c.num_seeds = 1  # seeds seed … seed + num_seeds − 1 trained together in one vmapped program
+  c.num_devices = 0  # local devices the seed axis (one seed: the env axis) is sharded over; 0: all
   c.num_envs = 1  # environments stepped together in one vmap
   c.num_train_steps = 1_000_000  # total environment steps (all envs together)
   c.num_seed_steps = 5000  # initial uniform-random-action steps, no updates
