@@ -66,11 +66,20 @@ class Checkpointer:
     self.directory = os.path.abspath(directory)
     self.warn = warn
     self.restored_step: int | None = None
+    # Under jax.distributed each process checkpoints its own seeds in its
+    # own directory (mrn_jax.hosts): orbax must not wait for the others, and
+    # is given host numpy arrays (it refuses host-local jax.Arrays there).
+    self._local = jax.process_count() > 1
+    me = jax.process_index()
+    multiprocessing = (ocp.options.MultiprocessingOptions(
+        primary_host=me, active_processes={me}) if self._local else
+                       ocp.options.MultiprocessingOptions())
     self.manager = ocp.CheckpointManager(
         self.directory,
         options=ocp.CheckpointManagerOptions(
             max_to_keep=max_to_keep, create=True,
-            enable_async_checkpointing=False, cleanup_tmp_directories=True))
+            enable_async_checkpointing=False, cleanup_tmp_directories=True,
+            multiprocessing_options=multiprocessing))
 
   def steps(self) -> list[int]:
     return sorted(self.manager.all_steps())
@@ -78,7 +87,7 @@ class Checkpointer:
   def save(self, step: int, state) -> None:
     if self.manager.latest_step() == step:
       return
-    flat = _flat(state)
+    flat = _flat(jax.device_get(state) if self._local else state)
     meta = {"mrn_jax_format": FORMAT, "leaves": describe(state),
             "crc32": {k: _crc(v) for k, v in flat.items()}}
     self.manager.save(step, args=ocp.args.StandardSave(flat),
@@ -122,7 +131,8 @@ class Checkpointer:
       meta = json.load(f).get("custom_metadata") or {}
     self._check_structure(step, meta, template)
     flat_template = _flat(template)
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, flat_template)
+    abstract = (jax.device_get(flat_template) if self._local else
+                jax.tree.map(ocp.utils.to_shape_dtype_struct, flat_template))
     try:
       flat = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
     except ValueError as e:

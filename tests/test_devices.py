@@ -1,11 +1,8 @@
-"""Seeds (or envs) over devices, and seeds over processes.
-
-Both need a fresh process: the host device count is fixed when JAX starts,
-and ``jax.distributed`` is joined once per process.
+"""Seeds over processes (``jax.distributed``): each process joins once, so
+each runs in a subprocess. (Seeds and envs over devices: tests/test_seeds.py.)
 """
 
 import csv
-import json
 import os
 import socket
 import subprocess
@@ -25,32 +22,6 @@ def _env(**extra):
   env = dict(os.environ, JAX_PLATFORMS="cpu", **extra)
   env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
   return env
-
-
-def test_seed_and_env_axes_sharded_over_two_devices_match_one(tmp_path):
-  """With 2 host devices, the seed axis (2 seeds) and, with one seed, the
-  env axis (2 envs) are split over both, and every state leaf and metric
-  after 5 chunks (3 feedback sessions, bilevel steps) is the one-device
-  result: bit for bit with seeds, since each device runs the same per-seed
-  program; within 1e-5 with envs, where XLA gathers the envs' transitions
-  and may reorder reductions over them."""
-  out = tmp_path / "devices.json"
-  subprocess.run(
-      [sys.executable, os.path.join(ROOT, "tests", "device_checks.py"),
-       str(out)], check=True, cwd=ROOT, timeout=600,
-      env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"))
-  result = json.loads(out.read_text())
-  assert result["devices"] == 2
-  seeds, envs = result["seeds"], result["envs"]
-  assert seeds["placement"].startswith("2 seeds over 2 device")
-  assert envs["placement"].startswith("2 envs over 2 device")
-  assert seeds["one_device"].startswith("2 seeds over 1 device")
-  assert seeds["device_counts"] == [2]  # every leaf on both devices
-  assert envs["env_state_devices"] == 2 and envs["critic_devices"] == 2
-  for case in (seeds, envs):
-    assert case["bilevel_steps"] > 0 and min(case["labels"]) == 12
-  assert seeds["state_diff"] == 0.0 and seeds["metrics_diff"] == 0.0
-  assert envs["state_diff"] < 1e-5 and envs["metrics_diff"] < 1e-5
 
 
 def test_share_splits_seeds_into_contiguous_blocks():
@@ -74,8 +45,11 @@ def _rows(workdir):
 def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   """``mrn-train --coordinator`` in two local processes (jax.distributed,
   gloo on CPU): each trains one of the 2 seeds in its own run directory,
-  and every logged value of each seed is the one-process run's, within the
-  tolerance of tests/test_seeds.py (one process runs the seeds vmapped)."""
+  and every logged value of each seed is the one-process run's within 1%
+  (the processes run single-seed programs, the one process a vmapped pair:
+  their last-bit differences, see tests/test_seeds.py, grow through 400
+  steps to 0.15% in the evaluation returns' std); counts (labels, bilevel
+  steps, updates) exactly."""
   common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=400", "--config.eval_frequency=200",
@@ -107,7 +81,10 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
     for name, value in row.items():
       if name in ("step", "seed", "training/steps_per_s") or value == "":
         continue
+      if name in ("pbrl/total_feedback", "pbrl/labelled_pairs",
+                  "pbrl/num_sessions", "pbrl/labelled", "meta/steps"):
+        assert float(apart[key][name]) == float(value), (key, name)
       np.testing.assert_allclose(float(apart[key][name]), float(value),
-                                 rtol=1e-3, atol=1e-4, err_msg=f"{key} {name}")
+                                 rtol=1e-2, atol=1e-3, err_msg=f"{key} {name}")
       compared += 1
   assert compared > 100

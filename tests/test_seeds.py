@@ -125,3 +125,58 @@ def test_train_writes_one_row_per_seed_and_tensorboard_per_seed(tmp_path):
   assert len(set(last)) == 3  # three different runs
   np.testing.assert_allclose(final["eval/episode_return"], np.mean(last),
                              rtol=1e-6)
+
+
+def _close(a, b, what):
+  np.testing.assert_allclose(np.asarray(a, np.float64),
+                             np.asarray(b, np.float64), rtol=1e-3, atol=1e-4,
+                             err_msg=what)
+
+
+def test_seed_and_env_axes_over_two_devices_match_one_device(runs, tmp_path):
+  """The same two runs in a process with 2 host devices: the 2 seeds split
+  over them, and the single seed's 2 envs split over them (its SAC, buffer
+  and reward model replicated). Every leaf of the final states and every
+  logged value match the one-device runs within the tolerance above, with
+  every label the same. Not bit for bit: a device's half of a vmapped
+  program is compiled for a batch of 1, and XLA's kernels for a batch of 1
+  and of 2 round differently in the last bit."""
+  import json
+  import subprocess
+  import sys
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             XLA_FLAGS="--xla_force_host_platform_device_count=2")
+  env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+  subprocess.run([sys.executable, os.path.join(root, "tests",
+                                               "device_checks.py"),
+                  str(tmp_path)], check=True, cwd=root, env=env, timeout=900)
+  _, together, single = runs
+  for name, (ts, rows) in {"seeds": together, "envs": single}.items():
+    info = json.loads((tmp_path / f"{name}.json").read_text())
+    assert info["devices"] == 2
+    kind = "2 seeds" if name == "seeds" else "2 envs"
+    assert info["placement"] == f"{kind} over 2 device(s) (cpu)"
+    assert info["leaf_devices"] == [2]  # split or replicated over both
+    assert info["env_state_split"]
+    assert info["critic_split"] == (name == "seeds")  # one seed: replicated
+    with np.load(tmp_path / f"{name}.npz") as saved:
+      leaves = [saved[f"arr_{i}"] for i in range(len(saved.files))]
+    mine = jax.tree_util.tree_flatten_with_path(ts)[0]
+    assert len(leaves) == len(mine)
+    exact = 0
+    for a, (path, b) in zip(leaves, mine):
+      where = f"{name}: {jax.tree_util.keystr(path)}"
+      if "label" in where or not np.issubdtype(np.asarray(b).dtype,
+                                               np.floating):
+        np.testing.assert_array_equal(a, b, err_msg=where)  # discrete
+        exact += 1
+      else:
+        _close(a, b, where)
+    assert exact >= 5
+    assert len(info["rows"]) == len(rows)
+    for row_two, row_one in zip(info["rows"], rows):
+      for seed_two, seed_one in zip(row_two, row_one):
+        assert set(seed_two) == set(seed_one)
+        for key, value in seed_one.items():
+          _close(seed_two[key], value, f"{name}: {key}")
