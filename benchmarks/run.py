@@ -195,7 +195,8 @@ def bench_updates(results, repeats):
 # -- end to end --------------------------------------------------------------
 def bench_train(results, quick: bool, repeats: int):
   import train_speed  # benchmarks/train_speed.py, beside this script
-  train_speed.bench_train(results, rounds=2 if quick else 3)
+  # 5 rounds: on this shared machine single chunks vary by ±15%.
+  train_speed.bench_train(results, rounds=2 if quick else 5)
 
 
 def bench_reward_parts(results, quick: bool):

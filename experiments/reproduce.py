@@ -1,0 +1,321 @@
+"""The paper's experiment grid in one command: ``mrn-reproduce --suite S``.
+
+Suites (:data:`SUITES`):
+
+* ``paper``: Figures 2–3, the nine tasks × SAC (true reward), PEBBLE, MRN
+  (and SURF, RUNE, PrefPPO once their configs exist), 10 seeds each, the
+  paper's configs and label budgets (``<algo>.py:<task>``); Figure 4,
+  walker_walk and door-open × PEBBLE/MRN with 100/400/1000/2000 labels, 5
+  seeds.
+* ``cpu``: a reduced grid for a 2-core CPU: walker_walk and cheetah_run at
+  the CPU size (``<algo>.py:<task>_cpu``, 100k steps, one update per env
+  step), SAC with 3 seeds, PEBBLE and MRN with 5 seeds and 100 labels.
+* ``smoke``: two probe-task cells of 2 seeds (the tests' size).
+
+Each cell (algo × task × label budget) is one run directory
+``<root>/<suite>/<algo>/<task>[/labels_<n>]`` whose seeds train together in
+one program (``num_seeds``). A cell whose checkpoint is at
+``num_train_steps`` is skipped; one with an earlier checkpoint resumes from
+it (``mrn_jax.train.train``); so the command can be killed and relaunched.
+``--jobs 2`` runs two cells at a time, each in its own process pinned to
+one core. At the end (and with ``--report_only``) it writes
+``<root>/<suite>/``:
+
+* ``<figure>.png``: per task, mean ± std over seeds of the evaluation
+  return (DMC) or success rate (Meta-world) against env steps;
+* ``results.md``: the final value of each cell (mean ± std over seeds) and
+  the critic's Q-error (``eval/q_mse_normalized``), next to the paper's
+  Table 1 where REFERENCE.md gives one (it gives no final returns).
+
+Examples::
+
+  mrn-reproduce --suite cpu --jobs 2
+  mrn-reproduce --suite paper --only mrn/walker_walk --root runs/reproduce
+  mrn-reproduce --suite cpu --dry_run
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import dataclasses
+import os
+import subprocess
+import sys
+import time
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+CONFIGS = os.path.join(_HERE, "configs")
+DMC = ("walker_walk", "cheetah_run", "quadruped_walk")
+METAWORLD = ("button-press", "window-open", "door-open", "drawer-open",
+             "sweep-into", "hammer")
+# The paper's Table 1 (REFERENCE.md §3): Q-function MSE, mean ± std of 10.
+PAPER_Q_MSE = {("walker_walk", "pebble"): "0.12 ± 0.04",
+               ("walker_walk", "mrn"): "0.10 ± 0.02",
+               ("walker_walk", "sac"): "0.07 ± 0.02",
+               ("walker_walk", "surf"): "0.11 ± 0.04",
+               ("door-open", "pebble"): "0.42 ± 0.91",
+               ("door-open", "mrn"): "0.12 ± 0.12",
+               ("door-open", "sac"): "0.03 ± 0.02",
+               ("door-open", "surf"): "0.31 ± 0.58"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+  """One run directory of the grid: an algorithm on a task, all its seeds."""
+  figure: str  # the figure it belongs to (its output file's name)
+  algo: str  # experiments/configs/<algo>.py
+  task: str
+  config_arg: str  # the config's ``:<arg>``
+  num_seeds: int
+  labels: int = 0  # 0: the config's max_feedback
+  overrides: tuple = ()  # ((field, value), ...) set on the config
+
+  @property
+  def name(self) -> str:
+    return f"{self.algo}/{self.task}" + (f"/labels_{self.labels}"
+                                         if self.labels else "")
+
+  def config(self):
+    """The cell's validated experiment config."""
+    import importlib
+    module = importlib.import_module(f"experiments.configs.{self.algo}")
+    config = module.get_config(self.config_arg)
+    config.num_seeds = self.num_seeds
+    config.progress_bar = False
+    if self.labels:
+      config.reward.max_feedback = self.labels
+    for field, value in self.overrides:
+      node = config
+      *parents, leaf = field.split(".")
+      for p in parents:
+        node = node[p]
+      node[leaf] = value
+    return config
+
+  def flags(self) -> list[str]:
+    """``mrn-train`` flags that give :meth:`config`."""
+    out = [f"--config={os.path.join(CONFIGS, self.algo)}.py:"
+           f"{self.config_arg}", f"--config.num_seeds={self.num_seeds}",
+           "--config.progress_bar=False"]
+    if self.labels:
+      out.append(f"--config.reward.max_feedback={self.labels}")
+    return out + [f"--config.{k}={v}" for k, v in self.overrides]
+
+
+def _algos() -> list[str]:
+  """SAC, PEBBLE, MRN, and the other baselines whose configs exist."""
+  return [a for a in ("sac", "pebble", "surf", "rune", "prefppo", "mrn")
+          if os.path.exists(os.path.join(CONFIGS, f"{a}.py"))]
+
+
+def paper_cells() -> list[Cell]:
+  cells = [Cell("figures_2_3", algo, task, task, 10)
+           for task in DMC + METAWORLD for algo in _algos()]
+  cells += [Cell("figure_4", algo, task, task, 5, labels=n)
+            for task in ("walker_walk", "door-open")
+            for algo in ("pebble", "mrn") for n in (100, 400, 1000, 2000)]
+  return cells
+
+
+def cpu_cells() -> list[Cell]:
+  one_update_per_env_step = (("updates_per_step", 4),)  # 4 envs
+  cells = []
+  for task in ("walker_walk", "cheetah_run"):
+    cells.append(Cell("cpu", "sac", task, f"{task}_cpu", 3,
+                      overrides=one_update_per_env_step))
+    cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
+                   overrides=one_update_per_env_step)
+              for algo in ("pebble", "mrn")]
+  return cells
+
+
+def smoke_cells() -> list[Cell]:
+  short = (("num_train_steps", 400), ("eval_frequency", 200),
+           ("checkpoint_frequency", 200))
+  return [Cell("smoke", algo, "point_probe", "probe", 2, overrides=short)
+          for algo in ("sac", "mrn")]
+
+
+SUITES = {"paper": paper_cells, "cpu": cpu_cells, "smoke": smoke_cells}
+
+
+def status(cell: Cell, workdir: str) -> str:
+  """``done`` (checkpoint at num_train_steps), ``resume`` (an earlier one)
+  or ``new``."""
+  from mrn_jax import checkpoint
+  directory = os.path.join(workdir, "checkpoints")
+  if not os.path.isdir(directory):
+    return "new"
+  steps = checkpoint.Checkpointer(directory).steps()
+  if not steps:
+    return "new"
+  return "done" if steps[-1] >= cell.config().num_train_steps else "resume"
+
+
+def _run_in_process(cell: Cell, workdir: str) -> None:
+  from mrn_jax import train
+  train.train(cell.config(), workdir)
+
+
+def _run_subprocess(cell: Cell, workdir: str, core: int | None) -> None:
+  cmd = [sys.executable, os.path.join(_HERE, "train.py"), *cell.flags(),
+         f"--workdir={workdir}"]
+  os.makedirs(workdir, exist_ok=True)
+  pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
+  with open(os.path.join(workdir, "reproduce.log"), "a") as log:
+    done = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT,
+                          preexec_fn=pin, cwd=os.path.dirname(_HERE))
+  if done.returncode != 0:
+    raise RuntimeError(f"{cell.name}: mrn-train exited with "
+                       f"{done.returncode}; see {workdir}/reproduce.log")
+
+
+def run(cells: list[Cell], root: str, jobs: int = 1,
+        say=print) -> dict[str, str]:
+  """Trains every cell that is not done; returns ``{name: outcome}``."""
+  todo, outcome = [], {}
+  for cell in cells:
+    workdir = os.path.join(root, cell.name)
+    state = status(cell, workdir)
+    if state == "done":
+      outcome[cell.name] = "skipped (done)"
+    else:
+      todo.append((cell, workdir, state))
+  say(f"{len(cells)} cells: {len(cells) - len(todo)} done, "
+      f"{sum(s == 'resume' for *_, s in todo)} to resume, "
+      f"{sum(s == 'new' for *_, s in todo)} new")
+
+  def one(i, cell, workdir, state):
+    start = time.perf_counter()
+    say(f"[{i + 1}/{len(todo)}] {cell.name} ({cell.num_seeds} seeds, "
+        f"{state}) -> {workdir}")
+    if jobs == 1:
+      _run_in_process(cell, workdir)
+    else:
+      cores = os.sched_getaffinity(0)
+      _run_subprocess(cell, workdir, sorted(cores)[i % len(cores)]
+                      if len(cores) >= jobs else None)
+    minutes = (time.perf_counter() - start) / 60
+    say(f"[{i + 1}/{len(todo)}] {cell.name} done in {minutes:.1f} min")
+    return f"trained ({state}, {minutes:.1f} min)"
+
+  with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+    futures = {pool.submit(one, i, *t): t[0].name for i, t in enumerate(todo)}
+    for future in concurrent.futures.as_completed(futures):
+      outcome[futures[future]] = future.result()
+  return outcome
+
+
+def _metric(task: str) -> str:
+  return "eval/success" if task in METAWORLD else "eval/episode_return"
+
+
+def report(cells: list[Cell], root: str) -> str:
+  """Writes the figures and ``results.md`` under ``root``; returns the
+  Markdown."""
+  from experiments import plot
+  lines = ["| figure | task | algo | labels | seeds | steps | final "
+           "(mean ± std) | Q-error, normalised (mean ± std) | paper Q-MSE "
+           "(Table 1) |", "|---|---|---|---|---|---|---|---|---|"]
+  by_figure: dict = {}
+  for cell in cells:
+    workdir = os.path.join(root, cell.name)
+    if not os.path.exists(os.path.join(workdir, "metrics.csv")):
+      continue
+    label = cell.algo + (f" ({cell.labels} labels)" if cell.labels else "")
+    row = {}
+    for metric in (_metric(cell.task), "eval/q_mse_normalized"):
+      runs = plot.load_runs(workdir, metric)
+      groups = plot.summarise(runs, metric)
+      if groups:
+        steps, table, _ = next(iter(groups.values()))
+        row[metric] = (steps, table)
+    if _metric(cell.task) not in row:
+      continue
+    steps, table = row[_metric(cell.task)]
+    by_figure.setdefault(cell.figure, {}).setdefault(cell.task, []).append(
+        (label, steps, table))
+    final = f"{table[:, -1].mean():.3g} ± {table[:, -1].std():.2g}"
+    q = row.get("eval/q_mse_normalized")
+    q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
+              if q is not None else "—")
+    lines.append(f"| {cell.figure} | {cell.task} | {cell.algo} | "
+                 f"{cell.labels or cell.config().reward.max_feedback} | "
+                 f"{table.shape[0]} | {int(steps[-1])} | {final} | {q_text} | "
+                 f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")
+  for figure, tasks in by_figure.items():
+    _plot_figure(figure, tasks, os.path.join(root, f"{figure}.png"))
+  text = "\n".join(lines) + "\n"
+  with open(os.path.join(root, "results.md"), "w") as f:
+    f.write(text)
+  return text
+
+
+def _plot_figure(figure: str, tasks: dict, path: str) -> None:
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.5),
+                           squeeze=False)
+  for ax, (task, curves) in zip(axes[0], sorted(tasks.items())):
+    for label, steps, table in curves:
+      mean, std = table.mean(0), table.std(0)
+      ax.plot(steps, mean, label=f"{label} (n={table.shape[0]})")
+      ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+    ax.set_title(task)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(_metric(task).split("/")[1])
+    ax.legend(fontsize=7)
+  fig.suptitle(f"{figure}: mean ± std over seeds")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("--suite", choices=sorted(SUITES), required=True)
+  parser.add_argument("--root", default="runs/reproduce",
+                      help="runs go to <root>/<suite>/<algo>/<task>/...")
+  parser.add_argument("--only", default="",
+                      help="comma-separated cell-name prefixes, e.g. "
+                      "mrn/walker_walk,sac")
+  parser.add_argument("--jobs", type=int, default=1,
+                      help="cells at a time (each in a process on one core)")
+  parser.add_argument("--dry_run", action="store_true",
+                      help="list the cells and their status, train nothing")
+  parser.add_argument("--report_only", action="store_true",
+                      help="write the figures and table from what exists")
+  args = parser.parse_args(argv)
+  if args.jobs < 1:
+    parser.error(f"--jobs must be >= 1, got {args.jobs}")
+  root = os.path.join(args.root, args.suite)
+  cells = SUITES[args.suite]()
+  if args.only:
+    prefixes = args.only.split(",")
+    cells = [c for c in cells if c.name.startswith(tuple(prefixes))]
+    if not cells:
+      parser.error(f"--only {args.only!r} matches no cell of the "
+                   f"{args.suite} suite")
+  if args.dry_run:
+    for cell in cells:
+      print(f"{cell.name:40s} {cell.num_seeds:2d} seeds  "
+            f"{status(cell, os.path.join(root, cell.name))}")
+    return 0
+  os.makedirs(root, exist_ok=True)
+  if not args.report_only:
+    outcome = run(cells, root, args.jobs)
+    for name, what in sorted(outcome.items()):
+      print(f"  {name}: {what}")
+  print(report(cells, root))
+  print(f"figures and results.md in {root}")
+  return 0
+
+
+def cli():
+  sys.exit(main())
+
+
+if __name__ == "__main__":
+  cli()

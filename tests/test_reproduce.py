@@ -1,0 +1,93 @@
+"""mrn-reproduce: the grids, skip/resume, the figures and the table."""
+
+import os
+
+import pytest
+
+from experiments import reproduce
+from mrn_jax import checkpoint, config as config_lib
+
+pytestmark = pytest.mark.xdist_group("reproduce")
+
+
+def test_paper_grid_is_the_papers():
+  cells = reproduce.paper_cells()
+  main = [c for c in cells if c.figure == "figures_2_3"]
+  assert {c.task for c in main} == set(reproduce.DMC + reproduce.METAWORLD)
+  assert {"sac", "pebble", "mrn"} <= {c.algo for c in main}
+  assert all(c.num_seeds == 10 and c.config_arg == c.task for c in main)
+  door = [c for c in main if c.name == "mrn/door-open"][0].config()
+  assert door.reward.max_feedback == 1000 and door.num_seeds == 10
+  fig4 = [c for c in cells if c.figure == "figure_4"]
+  assert sorted({(c.task, c.labels) for c in fig4}) == sorted(
+      (t, n) for t in ("door-open", "walker_walk")
+      for n in (100, 400, 1000, 2000))
+  assert [c for c in fig4 if c.name == "mrn/walker_walk/labels_400"][
+      0].config().reward.max_feedback == 400
+
+
+def test_every_cell_of_every_suite_has_a_valid_config():
+  for suite, cells in reproduce.SUITES.items():
+    names = [c.name for c in cells()]
+    assert len(names) == len(set(names)), suite
+    for cell in cells():
+      config = cell.config()
+      config_lib.validate(config)
+      assert config.num_seeds == cell.num_seeds
+  cpu = {c.name: c.config() for c in reproduce.cpu_cells()}
+  walker = cpu["mrn/walker_walk"]
+  assert walker.sac.hidden_dim == 256 and walker.batch_size == 256
+  assert walker.updates_per_step == walker.num_envs  # one per env step
+  assert walker.reward.max_feedback == 100 and walker.num_seeds == 5
+  assert cpu["sac/cheetah_run"].num_seeds == 3
+
+
+def test_flags_give_the_same_config_as_the_cell():
+  from ml_collections import config_flags
+  from absl import flags
+  cell = reproduce.cpu_cells()[1]
+  fv = flags.FlagValues()
+  config_flags.DEFINE_config_file("config", None, flag_values=fv)
+  fv([""] + cell.flags())
+  assert fv.config.to_dict() == cell.config().to_dict()
+
+
+def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
+  root = str(tmp_path)
+  assert reproduce.main(["--suite", "smoke", "--root", root,
+                         "--dry_run"]) == 0
+  assert capsys.readouterr().out.count(" new") == 2
+  reproduce.main(["--suite", "smoke", "--root", root])
+  out = capsys.readouterr().out
+  assert "2 cells: 0 done, 0 to resume, 2 new" in out
+  suite = os.path.join(root, "smoke")
+  assert os.path.getsize(os.path.join(suite, "smoke.png")) > 10_000
+  table = open(os.path.join(suite, "results.md")).read()
+  rows = [line for line in table.splitlines() if "| point_probe |" in line]
+  assert len(rows) == 2 and all("| 2 | 400 |" in r for r in rows)
+  # A second launch trains nothing and writes the same table.
+  reproduce.main(["--suite", "smoke", "--root", root])
+  out = capsys.readouterr().out
+  assert "2 cells: 2 done, 0 to resume, 0 new" in out
+  assert out.count("skipped (done)") == 2
+  assert open(os.path.join(suite, "results.md")).read() == table
+  # A cell whose last checkpoint is before the end is resumed to the end.
+  mrn = reproduce.smoke_cells()[1]
+  workdir = os.path.join(suite, mrn.name)
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
+  assert ckpt.steps() == [200, 400]
+  ckpt.manager.delete(400)
+  assert reproduce.status(mrn, workdir) == "resume"
+  reproduce.main(["--suite", "smoke", "--root", root])
+  out = capsys.readouterr().out
+  assert "2 cells: 1 done, 1 to resume, 0 new" in out
+  assert "mrn/point_probe: trained (resume" in out
+  assert reproduce.status(mrn, workdir) == "done"
+
+
+def test_bad_arguments_are_refused(capsys):
+  with pytest.raises(SystemExit):
+    reproduce.main(["--suite", "cpu", "--only", "ppo/none", "--dry_run"])
+  assert "matches no cell" in capsys.readouterr().err
+  with pytest.raises(SystemExit):
+    reproduce.main(["--suite", "nope"])
