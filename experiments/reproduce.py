@@ -93,15 +93,6 @@ class Cell:
       node[leaf] = value
     return config
 
-  def flags(self) -> list[str]:
-    """``mrn-train`` flags that give :meth:`config`."""
-    out = [f"--config={os.path.join(CONFIGS, self.algo)}.py:"
-           f"{self.config_arg}", f"--config.num_seeds={self.num_seeds}",
-           "--config.progress_bar=False"]
-    if self.labels:
-      out.append(f"--config.reward.max_feedback={self.labels}")
-    return out + [f"--config.{k}={v}" for k, v in self.overrides]
-
 
 def _algos() -> list[str]:
   """SAC, PEBBLE, MRN, and the other baselines whose configs exist."""
@@ -158,20 +149,22 @@ def _run_in_process(cell: Cell, workdir: str) -> None:
   train.train(cell.config(), workdir)
 
 
-def _run_subprocess(cell: Cell, workdir: str, core: int | None) -> None:
-  cmd = [sys.executable, os.path.join(_HERE, "train.py"), *cell.flags(),
-         f"--workdir={workdir}"]
+def _run_subprocess(cell: Cell, suite: str, root: str, workdir: str,
+                    core: int | None) -> None:
+  """Trains ``cell`` in a child process (``--cell``), pinned to ``core``."""
+  cmd = [sys.executable, os.path.abspath(__file__), "--suite", suite,
+         "--root", os.path.dirname(root), "--cell", cell.name]
   os.makedirs(workdir, exist_ok=True)
   pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
   with open(os.path.join(workdir, "reproduce.log"), "a") as log:
     done = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT,
                           preexec_fn=pin, cwd=os.path.dirname(_HERE))
   if done.returncode != 0:
-    raise RuntimeError(f"{cell.name}: mrn-train exited with "
+    raise RuntimeError(f"{cell.name}: its process exited with "
                        f"{done.returncode}; see {workdir}/reproduce.log")
 
 
-def run(cells: list[Cell], root: str, jobs: int = 1,
+def run(cells: list[Cell], root: str, jobs: int = 1, suite: str = "",
         say=print) -> dict[str, str]:
   """Trains every cell that is not done; returns ``{name: outcome}``."""
   todo, outcome = [], {}
@@ -194,7 +187,8 @@ def run(cells: list[Cell], root: str, jobs: int = 1,
       _run_in_process(cell, workdir)
     else:
       cores = os.sched_getaffinity(0)
-      _run_subprocess(cell, workdir, sorted(cores)[i % len(cores)]
+      _run_subprocess(cell, suite, root, workdir,
+                      sorted(cores)[i % len(cores)]
                       if len(cores) >= jobs else None)
     minutes = (time.perf_counter() - start) / 60
     say(f"[{i + 1}/{len(todo)}] {cell.name} done in {minutes:.1f} min")
@@ -241,7 +235,7 @@ def report(cells: list[Cell], root: str) -> str:
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
     lines.append(f"| {cell.figure} | {cell.task} | {cell.algo} | "
-                 f"{cell.labels or cell.config().reward.max_feedback} | "
+                 f"{'—' if cell.algo == 'sac' else cell.labels or cell.config().reward.max_feedback} | "
                  f"{table.shape[0]} | {int(steps[-1])} | {final} | {q_text} | "
                  f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")
   for figure, tasks in by_figure.items():
@@ -287,6 +281,7 @@ def main(argv=None) -> int:
                       help="list the cells and their status, train nothing")
   parser.add_argument("--report_only", action="store_true",
                       help="write the figures and table from what exists")
+  parser.add_argument("--cell", default="", help=argparse.SUPPRESS)
   args = parser.parse_args(argv)
   if args.jobs < 1:
     parser.error(f"--jobs must be >= 1, got {args.jobs}")
@@ -298,6 +293,10 @@ def main(argv=None) -> int:
     if not cells:
       parser.error(f"--only {args.only!r} matches no cell of the "
                    f"{args.suite} suite")
+  if args.cell:  # one cell, in this process (the child of --jobs > 1)
+    cell = {c.name: c for c in cells}[args.cell]
+    _run_in_process(cell, os.path.join(root, cell.name))
+    return 0
   if args.dry_run:
     for cell in cells:
       print(f"{cell.name:40s} {cell.num_seeds:2d} seeds  "
@@ -305,7 +304,7 @@ def main(argv=None) -> int:
     return 0
   os.makedirs(root, exist_ok=True)
   if not args.report_only:
-    outcome = run(cells, root, args.jobs)
+    outcome = run(cells, root, args.jobs, args.suite)
     for name, what in sorted(outcome.items()):
       print(f"  {name}: {what}")
   print(report(cells, root))

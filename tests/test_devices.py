@@ -44,13 +44,14 @@ def _rows(workdir):
 
 def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   """``mrn-train --coordinator`` in two local processes (jax.distributed,
-  gloo on CPU): each trains one of the 2 seeds in its own run directory,
+  gloo on CPU): each trains one of the 2 SAC probe seeds (the quickest
+  programs to compile) in its own run directory,
   and every logged value of each seed is the one-process run's within 1%
   (the processes run single-seed programs, the one process a vmapped pair:
   their last-bit differences, see tests/test_seeds.py, grow through 400
   steps to 0.15% in the evaluation returns' std); counts (labels, bilevel
   steps, updates) exactly."""
-  common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
+  common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=400", "--config.eval_frequency=200",
             "--config.sac.matmul_dtype=float32", "--compilation_cache="]
@@ -82,9 +83,10 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
       if name in ("step", "seed", "training/steps_per_s") or value == "":
         continue
       if name in ("pbrl/total_feedback", "pbrl/labelled_pairs",
-                  "pbrl/num_sessions", "pbrl/labelled", "meta/steps"):
+                  "pbrl/num_sessions", "pbrl/labelled", "meta/steps",
+                  "training/updates_fraction"):
         assert float(apart[key][name]) == float(value), (key, name)
       np.testing.assert_allclose(float(apart[key][name]), float(value),
                                  rtol=1e-2, atol=1e-3, err_msg=f"{key} {name}")
       compared += 1
-  assert compared > 100
+  assert compared >= 80

@@ -42,16 +42,6 @@ def test_every_cell_of_every_suite_has_a_valid_config():
   assert cpu["sac/cheetah_run"].num_seeds == 3
 
 
-def test_flags_give_the_same_config_as_the_cell():
-  from ml_collections import config_flags
-  from absl import flags
-  cell = reproduce.cpu_cells()[1]
-  fv = flags.FlagValues()
-  config_flags.DEFINE_config_file("config", None, flag_values=fv)
-  fv([""] + cell.flags())
-  assert fv.config.to_dict() == cell.config().to_dict()
-
-
 def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
   root = str(tmp_path)
   assert reproduce.main(["--suite", "smoke", "--root", root,
@@ -71,8 +61,9 @@ def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
   assert "2 cells: 2 done, 0 to resume, 0 new" in out
   assert out.count("skipped (done)") == 2
   assert open(os.path.join(suite, "results.md")).read() == table
-  # A cell whose last checkpoint is before the end is resumed to the end.
-  mrn = reproduce.smoke_cells()[1]
+  # A cell whose last checkpoint is before the end is resumed to the end
+  # (the SAC cell: its programs compile fastest).
+  mrn = reproduce.smoke_cells()[0]
   workdir = os.path.join(suite, mrn.name)
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   assert ckpt.steps() == [200, 400]
@@ -81,7 +72,7 @@ def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
   reproduce.main(["--suite", "smoke", "--root", root])
   out = capsys.readouterr().out
   assert "2 cells: 1 done, 1 to resume, 0 new" in out
-  assert "mrn/point_probe: trained (resume" in out
+  assert "sac/point_probe: trained (resume" in out
   assert reproduce.status(mrn, workdir) == "done"
 
 
