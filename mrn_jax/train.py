@@ -5,9 +5,10 @@ The whole run is one pytree, :class:`TrainState`. Each jitted chunk is a
 (act → env step → insert → update); Python only drives phases (feedback
 sessions), evaluation, logging and checkpoints. The update an iteration runs
 is chosen inside the scan by ``lax.switch`` on the step count (seed: none;
-PEBBLE's unsupervised phase: state-entropy SAC; then SAC on the buffer's
-reward, or MRN's bilevel step every ``num_meta_steps``), so one program is
-compiled per run.
+then SAC, on PEBBLE's state-entropy reward in its unsupervised phase and on
+the buffer's reward after it), so one program is compiled per run. MRN's
+bilevel step, due every ``num_meta_steps``, runs after the scan of each
+block of that many steps (``Trainer._iterations``).
 
 ``train`` is built to be trusted unattended: every key is a function of
 (seed, step) or lives in the checkpointed state, so a run killed at any
