@@ -7,9 +7,11 @@ Suites (:data:`SUITES`):
   paper's configs and label budgets (``<algo>.py:<task>``); Figure 4,
   walker_walk and door-open × PEBBLE/MRN with 100/400/1000/2000 labels, 5
   seeds.
-* ``cpu``: a reduced grid for a 2-core CPU: walker_walk and cheetah_run at
-  the CPU size (``<algo>.py:<task>_cpu``, 100k steps, one update per env
-  step), SAC with 3 seeds, PEBBLE and MRN with 5 seeds and 100 labels.
+* ``cpu``: a reduced grid for a 2-core CPU, at the CPU size
+  (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps):
+  SAC on walker_walk and cheetah_run with 3 seeds and one update per env
+  step; PEBBLE and MRN on walker_walk and door-open with 5 seeds, 100 labels
+  and one update per 4 env steps.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
@@ -40,6 +42,7 @@ import argparse
 import concurrent.futures
 import dataclasses
 import os
+import queue
 import subprocess
 import sys
 import time
@@ -110,14 +113,19 @@ def paper_cells() -> list[Cell]:
 
 
 def cpu_cells() -> list[Cell]:
+  """SAC first (the upper bound, one update per env step), then PEBBLE vs
+  MRN on walker_walk and door-open (100 labels: door-open's 1000 per 1M
+  steps scaled to 100k), with one update per 4 env steps so the grid fits
+  a 2-core CPU in under 3 hours."""
   one_update_per_env_step = (("updates_per_step", 4),)  # 4 envs
-  cells = []
-  for task in ("walker_walk", "cheetah_run"):
-    cells.append(Cell("cpu", "sac", task, f"{task}_cpu", 3,
-                      overrides=one_update_per_env_step))
-    cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
-                   overrides=one_update_per_env_step)
-              for algo in ("pebble", "mrn")]
+  one_update_per_4_env_steps = (("updates_per_step", 1),)
+  cells = [Cell("cpu", "sac", task, f"{task}_cpu", 3,
+                overrides=one_update_per_env_step)
+           for task in ("walker_walk", "cheetah_run")]
+  cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
+                 overrides=one_update_per_4_env_steps)
+            for task in ("walker_walk", "door-open")
+            for algo in ("pebble", "mrn")]
   return cells
 
 
@@ -179,17 +187,26 @@ def run(cells: list[Cell], root: str, jobs: int = 1, suite: str = "",
       f"{sum(s == 'resume' for *_, s in todo)} to resume, "
       f"{sum(s == 'new' for *_, s in todo)} new")
 
+  cores = sorted(os.sched_getaffinity(0))
+  free_cores = None
+  if jobs > 1 and len(cores) >= jobs:
+    free_cores = queue.SimpleQueue()
+    for core in cores[:jobs]:
+      free_cores.put(core)
+
   def one(i, cell, workdir, state):
     start = time.perf_counter()
     say(f"[{i + 1}/{len(todo)}] {cell.name} ({cell.num_seeds} seeds, "
         f"{state}) -> {workdir}")
     if jobs == 1:
       _run_in_process(cell, workdir)
-    else:
-      cores = os.sched_getaffinity(0)
-      _run_subprocess(cell, suite, root, workdir,
-                      sorted(cores)[i % len(cores)]
-                      if len(cores) >= jobs else None)
+    else:  # on a core no other cell holds; returned when the cell ends
+      core = free_cores.get() if free_cores else None
+      try:
+        _run_subprocess(cell, suite, root, workdir, core)
+      finally:
+        if core is not None:
+          free_cores.put(core)
     minutes = (time.perf_counter() - start) / 60
     say(f"[{i + 1}/{len(todo)}] {cell.name} done in {minutes:.1f} min")
     return f"trained ({state}, {minutes:.1f} min)"

@@ -35,11 +35,14 @@ def test_every_cell_of_every_suite_has_a_valid_config():
       config_lib.validate(config)
       assert config.num_seeds == cell.num_seeds
   cpu = {c.name: c.config() for c in reproduce.cpu_cells()}
-  walker = cpu["mrn/walker_walk"]
+  walker, sac = cpu["mrn/walker_walk"], cpu["sac/cheetah_run"]
   assert walker.sac.hidden_dim == 256 and walker.batch_size == 256
-  assert walker.updates_per_step == walker.num_envs  # one per env step
+  assert sac.updates_per_step == sac.num_envs and sac.num_seeds == 3
+  assert walker.updates_per_step == 1  # one per 4 env steps
   assert walker.reward.max_feedback == 100 and walker.num_seeds == 5
-  assert cpu["sac/cheetah_run"].num_seeds == 3
+  door = cpu["pebble/door-open"]
+  assert door.reward.max_feedback == 100 and door.updates_per_step == 1
+  assert door.num_train_steps == 100_000
 
 
 def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
