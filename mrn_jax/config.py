@@ -6,13 +6,35 @@ milliseconds instead of after a compile.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from mrn_jax.envs import registry
+from mrn_jax.reward.selection import FEED_TYPES
 from mrn_jax.rl import networks
 
-ALGOS = ("sac", "pebble", "mrn")
-FEED_TYPES = {0: "uniform", 1: "disagreement", 2: "entropy"}
+
+@dataclasses.dataclass(frozen=True)
+class Algorithm:
+  """What a config's ``algo`` plugs into the trainer: one row per algorithm
+  of :data:`ALGORITHMS`, the only place the trainer branches on it."""
+
+  learns_reward: bool  # from preferences (PbRL); else the true reward
+  on_policy: bool = False  # PPO's trainer (mrn_jax.ppo); else SAC's
+  meta: bool = False  # MRN's bilevel step (mrn_jax.meta)
+  surf: bool = False  # SURF's semi-supervised, cropped reward training
+  rune: bool = False  # RUNE's ensemble-std bonus on the SAC reward
+
+
+ALGORITHMS = {
+    "sac": Algorithm(learns_reward=False),  # true reward, the upper bound
+    "pebble": Algorithm(learns_reward=True),
+    "surf": Algorithm(learns_reward=True, surf=True),
+    "rune": Algorithm(learns_reward=True, rune=True),
+    "mrn": Algorithm(learns_reward=True, meta=True),
+    "ppo": Algorithm(learns_reward=False, on_policy=True),  # true reward
+}
+ALGOS = tuple(ALGORITHMS)
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
 
 
@@ -33,9 +55,18 @@ def _positive_int(config, field: str):
          field, f"must be a positive integer, got {value!r}")
 
 
+def algorithm(config) -> Algorithm:
+  """The config's row of :data:`ALGORITHMS`; ``reward.surf = True`` adds
+  SURF's reward training to any preference-learning row (e.g. MRN)."""
+  row = ALGORITHMS[config.algo]
+  if row.learns_reward and config.reward.get("surf", False):
+    row = dataclasses.replace(row, surf=True)
+  return row
+
+
 def is_pbrl(config) -> bool:
   """Whether the run learns its reward from preferences."""
-  return config.algo in ("pebble", "mrn")
+  return algorithm(config).learns_reward
 
 
 def replay_capacity(config) -> int:
@@ -100,6 +131,9 @@ def validate(config) -> None:
          f"{', '.join(networks.MATMUL_DTYPES)}")
   if is_pbrl(config):
     _validate_pbrl(config, task_config)
+  if algorithm(config).on_policy:
+    from mrn_jax.ppo.config import validate_ppo  # lazy: it imports this
+    validate_ppo(config)
 
 
 def _validate_pbrl(config, task_config) -> None:
@@ -118,7 +152,12 @@ def _validate_pbrl(config, task_config) -> None:
   _check(r.teacher in TEACHERS, "reward.teacher",
          f"unknown teacher {r.teacher!r}; valid: {', '.join(TEACHERS)}")
   episode_length = int(task_config.episode_length)
-  _check(r.segment_length <= episode_length, "reward.segment_length",
+  stored = r.segment_length + (2 * config.surf.window
+                                if algorithm(config).surf else 0)
+  _check(stored <= episode_length, "reward.segment_length",
+         f"{r.segment_length} (stored with SURF's 2·surf.window extra: "
+         f"{stored}) is longer than an episode ({episode_length} steps)"
+         if stored != r.segment_length else
          f"{r.segment_length} is longer than an episode ({episode_length} "
          "steps)")
   _check(r.dataset_capacity == 0 or r.dataset_capacity >= r.max_feedback,
@@ -140,7 +179,13 @@ def _validate_pbrl(config, task_config) -> None:
   _check(r.num_interact % config.log_frequency == 0, "reward.num_interact",
          f"{r.num_interact} must be a multiple of log_frequency "
          f"({config.log_frequency})")
-  if config.algo == "mrn":
+  row = algorithm(config)
+  if row.surf:
+    _validate_surf(config)
+  if row.rune:
+    _check(config.rune.beta0 >= 0, "rune.beta0", "must be >= 0")
+    _check(0 <= config.rune.decay < 1, "rune.decay", "must be in [0, 1)")
+  if row.meta:
     _positive_int(config, "meta.num_meta_steps")
     n, chunk = config.meta.num_meta_steps, config.log_frequency
     _check(n % config.num_envs == 0, "meta.num_meta_steps",
@@ -149,3 +194,20 @@ def _validate_pbrl(config, task_config) -> None:
            f"{n} must divide or be a multiple of log_frequency ({chunk}): a "
            "bilevel step runs at the end of a block of the chunk")
     _check(config.meta.outer_weight >= 0, "meta.outer_weight", "must be >= 0")
+
+
+def _validate_surf(config) -> None:
+  s = config.surf
+  for field in ("mu", "inv_label_ratio", "reward_update"):
+    _positive_int(config, f"surf.{field}")
+  _check(isinstance(s.window, int) and s.window >= 0, "surf.window",
+         f"must be an int >= 0, got {s.window!r}")
+  _check(isinstance(s.crop_range, int) and 0 <= s.crop_range <= s.window,
+         "surf.crop_range",
+         f"must be an int in [0, surf.window = {s.window}] (a crop stays "
+         f"inside the stored segment), got {s.crop_range!r}")
+  _check(0.5 <= s.threshold_u <= 1.0, "surf.threshold_u",
+         f"must be in [0.5, 1], got {s.threshold_u}")
+  _check(s.lambda_u >= 0, "surf.lambda_u", "must be >= 0")
+  _check(s.unlabelled_capacity >= 0, "surf.unlabelled_capacity",
+         "must be >= 0 (0: ten sessions' unlabelled pairs)")

@@ -1,8 +1,11 @@
-"""The preference-learning phases of the trainer: PEBBLE and MRN.
+"""The preference-learning phases of the trainer: PEBBLE, SURF, RUNE, MRN.
 
 Composes the reward learner (``mrn_jax.reward``), PEBBLE's state entropy
 (``mrn_jax.pebble``), MRN's bilevel step (``mrn_jax.meta``) and SAC for
-:class:`mrn_jax.train.Trainer`. Schedule (REFERENCE.md §1):
+:class:`mrn_jax.train.Trainer`. What each algorithm adds to PEBBLE is its
+row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
+unlabelled pairs, pseudo-labels, cropping), RUNE's bonus on the reward the
+SAC update sees, MRN's bilevel step. Schedule (REFERENCE.md §1):
 
 * steps < ``num_seed_steps``: random actions, no updates;
 * then ``num_unsup_steps`` of SAC on the k-NN state-entropy reward;
@@ -11,7 +14,9 @@ Composes the reward learner (``mrn_jax.reward``), PEBBLE's state entropy
   catch-up updates;
 * every ``num_interact`` steps while labels remain: a feedback session, then
   relabel;
-* every step: SAC on the buffer's (learned) reward; for MRN, every
+* every step: SAC on the buffer's (learned) reward (RUNE: plus β_t times
+  the ensemble's std of r̂ on the batch, at sampling time; the buffer keeps
+  the plain r̂); for MRN, every
   ``num_meta_steps`` steps while labels remain, the bilevel step instead:
   pseudo-step → outer Adam step of ψ → real critic/actor/α update with the new
   reward → relabel.
@@ -27,7 +32,9 @@ import flax
 import jax
 import jax.numpy as jnp
 
-from mrn_jax import meta, pebble, replay, reward
+from typing import Any
+
+from mrn_jax import config as config_lib, meta, pebble, replay, reward
 from mrn_jax import seeds as seeds_lib, train as train_lib
 
 
@@ -43,6 +50,8 @@ class PbRLState:
     total_feedback: labels spent so far.
     num_sessions: feedback sessions so far.
     accuracy: the reward model's training accuracy after the last session.
+    unlabelled: SURF's unlabelled pairs (a dataset whose labels are unused);
+      None without SURF.
   """
 
   reward: reward.RewardLearnerState
@@ -52,6 +61,7 @@ class PbRLState:
   total_feedback: jax.Array
   num_sessions: jax.Array
   accuracy: jax.Array
+  unlabelled: Any = None
 
 
 def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
@@ -83,21 +93,36 @@ def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
 
 
 class PbRLPhases:
-  """PEBBLE/MRN phases over a :class:`mrn_jax.train.Trainer`."""
+  """PbRL phases over a :class:`mrn_jax.train.Trainer`, for the config's
+  row of ``mrn_jax.config.ALGORITHMS``."""
 
   def __init__(self, trainer):
     self.trainer = trainer
     self.config = config = trainer.config
     r = config.reward
-    self.is_mrn = config.algo == "mrn"
+    self.algorithm = config_lib.algorithm(config)
     self.optimizer = reward.make_reward_optimizer(r.lr)
     self.teacher = reward.make_teacher(r.teacher)
-    reward_trainer = reward.make_reward_trainer(
-        self.optimizer, max_epochs=r.reward_update, batch_size=r.batch_size)
-    self.session = reward.make_feedback_session(
-        self.teacher, reward_trainer, feed_type=r.feed_type,
-        num_queries=r.reward_batch, segment_length=r.segment_length,
-        large_batch=r.large_batch)
+    # Extra steps stored on each side of a segment (SURF's window).
+    self.window = config.surf.window if self.algorithm.surf else 0
+    if self.algorithm.surf:
+      s = config.surf
+      self.session = reward.make_surf_feedback_session(
+          self.teacher, reward.make_surf_trainer(
+              self.optimizer, batch_size=r.batch_size, mu=s.mu,
+              threshold_u=s.threshold_u, lambda_u=s.lambda_u,
+              window=s.window, crop_range=s.crop_range),
+          feed_type=r.feed_type, num_queries=r.reward_batch,
+          inv_label_ratio=s.inv_label_ratio, reward_update=s.reward_update,
+          segment_length=r.segment_length, window=s.window,
+          large_batch=r.large_batch, batch_size=r.batch_size)
+    else:
+      self.session = reward.make_feedback_session(
+          self.teacher, reward.make_reward_trainer(
+              self.optimizer, max_epochs=r.reward_update,
+              batch_size=r.batch_size),
+          feed_type=r.feed_type, num_queries=r.reward_batch,
+          segment_length=r.segment_length, large_batch=r.large_batch)
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
     feedback = self._feedback
     if trainer.num_seeds > 1:
@@ -105,27 +130,56 @@ class PbRLPhases:
     self.feedback = jax.jit(trainer.placement.wrap(feedback),
                             donate_argnums=0)
 
+  @property
+  def is_mrn(self) -> bool:
+    return self.algorithm.meta
+
+  def unlabelled_capacity(self) -> int:
+    """SURF's unlabelled ring: ``surf.unlabelled_capacity``, or ten
+    sessions' worth (at most the whole budget's)."""
+    cfg = self.config
+    r, s = cfg.reward, cfg.surf
+    sessions = min(10, -(-r.max_feedback // r.reward_batch))
+    return s.unlabelled_capacity or sessions * r.reward_batch * s.inv_label_ratio
+
   def init(self, key) -> PbRLState:
     t, r = self.trainer, self.config.reward
+    stored = r.segment_length + 2 * self.window
+    unlabelled = None
+    if self.algorithm.surf:
+      unlabelled = reward.init_preferences(self.unlabelled_capacity(), stored,
+                                           t.obs_size, t.action_size)
     return PbRLState(
         reward=reward.init_reward_learner(
             key, t.obs_size, t.action_size, n_members=r.ensemble_size,
             hidden_size=r.hidden_dim, depth=r.hidden_depth,
             optimizer=self.optimizer),
         prefs=reward.init_preferences(
-            r.dataset_capacity or r.max_feedback, r.segment_length,
-            t.obs_size, t.action_size),
+            r.dataset_capacity or r.max_feedback, stored, t.obs_size,
+            t.action_size),
         episodes=reward.init_episode_store(
             self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
             max_episodes=r.num_episodes),
         entropy_stats=pebble.init_running_stats(),
         total_feedback=jnp.zeros((), jnp.int32),
         num_sessions=jnp.zeros((), jnp.int32),
-        accuracy=jnp.zeros(()))
+        accuracy=jnp.zeros(()),
+        unlabelled=unlabelled)
 
   # -- inside the scan -----------------------------------------------------
   def reward_fn(self, params):
     return lambda obs, action: reward.mean_reward(params, obs, action)
+
+  def update_reward(self, ts, batch):
+    """The reward the SAC update sees on a batch of the buffer: its stored
+    (relabelled) r̂, plus for RUNE β_t · ensemble std of r̂ on the batch,
+    with β_t = β_0 (1 − ρ)^t at the current env step t (REFERENCE §1)."""
+    if not self.algorithm.rune:
+      return batch.reward
+    params, r = ts.pbrl.reward.params, self.config.rune
+    bonus = reward.rune_beta(ts.env_steps, r.beta0, r.decay) * (
+        reward.reward_std(params, batch.obs, batch.action))
+    return batch.reward + bonus
 
   def reward_for_insert(self, ts, obs, action):
     """The learned reward of new transitions (the buffer stays relabelled)."""
@@ -226,8 +280,9 @@ class PbRLPhases:
       sample_key, update_key = jax.random.split(k)
       batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                             cfg.sac.discount)
-      rewards, stats = jax.lax.cond(unsup, intrinsic,
-                                    lambda b, s: (b.reward, s), batch, stats)
+      rewards, stats = jax.lax.cond(
+          unsup, intrinsic, lambda b, s: (self.update_reward(ts, b), s),
+          batch, stats)
       sac_state, metrics = self.trainer.sac.update(
           sac_state, batch._replace(reward=rewards), update_key)
       return (sac_state, stats), {**metrics,
@@ -251,9 +306,10 @@ class PbRLPhases:
     n = self.config.updates_per_step
     if n == 1:
       return ts, metrics
+    learned = self.reward_fn(ts.pbrl.reward.params)
     ts, rest = self.trainer.sac_updates(
         ts, rest_key, False, num_updates=n - 1,
-        reward_fn=self.reward_fn(ts.pbrl.reward.params))
+        batch_reward=lambda batch: learned(batch.obs, batch.action))
     mean = {k: (metrics[k] + (n - 1) * v) / n for k, v in rest.items()}
     return ts, {**metrics, **mean}
 
@@ -264,7 +320,7 @@ class PbRLPhases:
     batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                           cfg.sac.discount)
     recent = reward.recent_first_steps(ts.pbrl.prefs, cfg.reward.reward_batch,
-                                       shuffle_key)
+                                       shuffle_key, offset=self.window)
     prefs = meta.PreferenceBatch(recent.obs0, recent.action0, recent.obs1,
                                  recent.action1, recent.label, recent.weight)
     learner = ts.pbrl.reward
@@ -294,9 +350,15 @@ class PbRLPhases:
     session_key, reset_key, update_key = jax.random.split(key, 3)
     pbrl = ts.pbrl
     budget_left = cfg.reward.max_feedback - pbrl.total_feedback
-    learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
-                                           pbrl.episodes, session_key, first,
-                                           budget_left)
+    if self.algorithm.surf:
+      learner, prefs, unlabelled, metrics = self.session(
+          pbrl.reward, pbrl.prefs, pbrl.unlabelled, pbrl.episodes,
+          session_key, first, budget_left)
+      pbrl = pbrl.replace(unlabelled=unlabelled)
+    else:
+      learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
+                                             pbrl.episodes, session_key,
+                                             first, budget_left)
     labelled = metrics["reward/labelled"].astype(jnp.int32)
     pbrl = pbrl.replace(reward=learner, prefs=prefs,
                         total_feedback=pbrl.total_feedback + labelled,
@@ -309,8 +371,9 @@ class PbRLPhases:
     def reset_and_catch_up(ts):
       ts = ts.replace(sac=self.trainer.sac.reset_critic(ts.sac, reset_key))
       if cfg.unsup.reset_update > 0:
-        ts, _ = self.trainer.sac_updates(ts, update_key, False,
-                                         num_updates=cfg.unsup.reset_update)
+        ts, _ = self.trainer.sac_updates(
+            ts, update_key, False, num_updates=cfg.unsup.reset_update,
+            batch_reward=lambda batch: self.update_reward(ts, batch))
       return ts
 
     ts = jax.lax.cond(first, reset_and_catch_up, lambda t: t, ts)
@@ -356,7 +419,7 @@ class PbRLPhases:
     if not due or not active.any():
       return ts, none
     ts, metrics = self.feedback(*self.feedback_args(ts, step))
-    if cfg.algo == "mrn":  # meta_update trusts its labels; check them here
+    if self.algorithm.meta:  # meta_update trusts its labels; check them
       counts = jax.device_get(ts.pbrl.prefs.count).reshape(num_seeds)
       labels = jax.device_get(ts.pbrl.prefs.label).reshape(num_seeds, -1)
       for count, seed_labels in zip(counts, labels):

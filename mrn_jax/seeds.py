@@ -21,6 +21,11 @@ import jax
 import jax.numpy as jnp
 
 
+# The name of the seed axis inside the vmap (collectives over seeds use it:
+# the env's auto-reset shares its decision over it).
+SEED_AXIS = "seeds"
+
+
 def axes(ts):
   """``vmap`` axes of a seeded train state: 0 everywhere but ``env_steps``."""
   return jax.tree.map(lambda _: 0, ts).replace(env_steps=None)
@@ -50,6 +55,6 @@ def over_seeds(fn: Callable, rest_axes: tuple = ()):
   def seeded(ts, *rest):
     state_axes = axes(ts)
     return jax.vmap(fn, in_axes=(state_axes, *rest_axes),
-                    out_axes=(state_axes, 0))(ts, *rest)
+                    out_axes=(state_axes, 0), axis_name=SEED_AXIS)(ts, *rest)
 
   return seeded

@@ -135,8 +135,14 @@ class Trainer:
     self.task_config = envs.task_config(config.task,
                                         **dict(config.env_overrides))
     self.episode_length = int(self.task_config.episode_length)
-    self.env = envs.make(config.task, num_envs=config.num_envs,
-                         **dict(config.env_overrides))
+    self.num_seeds = int(config.get("num_seeds", 1))
+    # Seeds share the auto-reset's decision, so its cond stays a cond under
+    # the seed vmap (a select would run cheetah_run's 200-step reset on
+    # every step).
+    self.env = envs.make(
+        config.task, num_envs=config.num_envs,
+        reset_shared_axes=(seeds_lib.SEED_AXIS,) if self.num_seeds > 1 else (),
+        **dict(config.env_overrides))
     self.eval_env = envs.make(config.task, num_envs=config.num_eval_episodes,
                               auto_reset=False, **dict(config.env_overrides))
     self.obs_size = int(np.prod(self.env.observation_size))
@@ -153,7 +159,6 @@ class Trainer:
         matmul_dtype=s.get("matmul_dtype", "auto")))
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
-    self.num_seeds = int(config.get("num_seeds", 1))
     self.seeds = [config.seed + i for i in range(self.num_seeds)]
     seeded = self.num_seeds > 1  # one program over a leading seed axis
     evaluate = evaluation.make_evaluator(
@@ -247,9 +252,9 @@ class Trainer:
 
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
                   num_updates: int | None = None,
-                  reward_fn: Callable | None = None):
+                  batch_reward: Callable | None = None):
     """``num_updates`` (default ``updates_per_step``) ordinary SAC updates;
-    with ``reward_fn(obs, action)``, on that reward instead of the stored
+    with ``batch_reward(batch)``, on that reward instead of the stored
     one."""
     cfg = self.config
 
@@ -257,8 +262,8 @@ class Trainer:
       sample_key, update_key = jax.random.split(k)
       batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                             cfg.sac.discount, use_true_reward)
-      if reward_fn is not None:
-        batch = batch._replace(reward=reward_fn(batch.obs, batch.action))
+      if batch_reward is not None:
+        batch = batch._replace(reward=batch_reward(batch))
       return self.sac.update(sac_state, batch, update_key)
 
     keys = jax.random.split(key, num_updates or cfg.updates_per_step)
@@ -350,10 +355,13 @@ class Trainer:
     keys = [eval_key(s, step) for s in self.seeds]
     return keys[0] if self.num_seeds == 1 else jnp.stack(keys)
 
+  def eval_args(self, ts: TrainState, keys):
+    """The arguments of :attr:`evaluate` for evaluation keys ``keys``."""
+    return ts.sac.actor_params, keys, ts.sac.critic_params
+
   def run_eval(self, ts: TrainState, step: int) -> list[dict]:
     """The evaluation at ``step``: one host metrics dict per seed."""
-    metrics = self.evaluate(ts.sac.actor_params, self.eval_keys(step),
-                            ts.sac.critic_params)
+    metrics = self.evaluate(*self.eval_args(ts, self.eval_keys(step)))
     return host_metrics(metrics, self.num_seeds)
 
 
@@ -461,8 +469,7 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   config = trainer.config
   keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
-              ("evaluation", "evaluate", trainer,
-               (ts.sac.actor_params, keys, ts.sac.critic_params))]
+              ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
   if trainer.pbrl is not None and step < config.num_train_steps:
     programs.append(("feedback session", "feedback", trainer.pbrl,
                      trainer.pbrl.feedback_args(ts, 0)))
@@ -503,7 +510,11 @@ def train(config, workdir: str, *, progress_bar=None,
 
   config_lib.validate(config)
   logger_lib.check_workdir(workdir, config)
-  trainer = Trainer(config)
+  if config_lib.algorithm(config).on_policy:
+    from mrn_jax.ppo.trainer import PPOTrainer  # lazy: it imports this
+    trainer = PPOTrainer(config)
+  else:
+    trainer = Trainer(config)
   if trainer.placement.active:
     _say(f"sharding: {trainer.placement.describe()}")
   bar = config.progress_bar if progress_bar is None else progress_bar

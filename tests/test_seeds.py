@@ -4,6 +4,7 @@ separate run of that seed."""
 import os
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -180,3 +181,49 @@ def test_seed_and_env_axes_over_two_devices_match_one_device(runs, tmp_path):
         assert set(seed_two) == set(seed_one)
         for key, value in seed_one.items():
           _close(seed_two[key], value, f"{name}: {key}")
+
+
+def _has_cond(jaxpr) -> bool:
+  """Whether a ``cond`` primitive is anywhere in the (closed) jaxpr."""
+  for eqn in jaxpr.eqns:
+    if eqn.primitive.name == "cond":
+      return True
+    for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+      if _has_cond(sub):
+        return True
+  return False
+
+
+def test_auto_reset_stays_a_cond_under_the_seed_vmap_and_matches_each_seed():
+  # The seeded trainer's env: its reset decision is shared over the seeds,
+  # so under their vmap the reset is a cond, not a select that runs the
+  # reset every step (cheetah_run's reset is 200 physics steps).
+  c = _config(NUM_SEEDS)
+  c.algo, c.env_overrides.episode_length = "sac", 5
+  trainer = train.Trainer(c)
+  env = trainer.env
+  plain = train.envs.make(c.task, num_envs=c.num_envs, episode_length=5)
+  keys = jax.random.split(jax.random.PRNGKey(0), NUM_SEEDS)
+  states = [jax.jit(plain.reset)(k) for k in keys]
+  # Seed 1 is 2 steps into its episodes, so the seeds end at different
+  # steps: seed 0 at 5 and 10, seed 1 at 3, 8 and 13.
+  states[1] = states[1].replace(info=dict(
+      states[1].info, steps=states[1].info["steps"] + 2))
+  stacked = jax.tree.map(lambda *x: jnp.stack(x), *states)
+  actions = jax.random.uniform(jax.random.PRNGKey(1),
+                               (14, NUM_SEEDS, c.num_envs, 2), minval=-1)
+  seeded_step = jax.vmap(env.step, axis_name=seeds.SEED_AXIS)
+  assert _has_cond(jax.make_jaxpr(seeded_step)(stacked, actions[0]).jaxpr)
+  assert not _has_cond(jax.make_jaxpr(jax.vmap(plain.step))(
+      stacked, actions[0]).jaxpr)  # the select the shared axis avoids
+  seeded_step, alone = jax.jit(seeded_step), jax.jit(plain.step)
+  dones = []
+  for t in range(14):
+    stacked = seeded_step(stacked, actions[t])
+    states = [alone(s, actions[t, i]) for i, s in enumerate(states)]
+    dones.append(np.asarray(stacked.done[:, 0]))
+    for i, s in enumerate(states):
+      for got, want in zip(jax.tree.leaves(stacked), jax.tree.leaves(s)):
+        np.testing.assert_array_equal(np.asarray(got)[i], want)
+  ends = [[t + 1 for t, d in enumerate(dones) if d[i]] for i in range(2)]
+  assert ends == [[5, 10], [3, 8, 13]]

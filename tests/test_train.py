@@ -8,9 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments.configs import mrn, pebble, sac
+from experiments.configs import mrn, pebble, rune, sac, surf
 from mrn_jax import checkpoint, reward, train
 from mrn_jax.envs import probe
+from mrn_jax.rl.sac import Transition
 
 
 def _probe(module, **changes):
@@ -112,3 +113,59 @@ def test_skip_teacher_never_exceeds_the_budget(tmp_path):
   final = train.train(config, str(tmp_path))
   assert final["pbrl/total_feedback"] <= 12
   assert final["pbrl/labelled_pairs"] == final["pbrl/total_feedback"]
+
+
+@pytest.mark.parametrize("module,changes", [
+    (surf, {}), (rune, {}), (mrn, {"reward.surf": True})],
+    ids=["surf", "rune", "mrn_with_surf"])
+def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module,
+                                                            changes):
+  # The probe config: 1000 steps, 20 labels in 4 sessions of 5 (200..500).
+  config = _probe(module, **changes)
+  final = train.train(config, str(tmp_path))
+  state = _final_state(config, str(tmp_path))
+  rows = _rows(str(tmp_path))
+  assert final["pbrl/total_feedback"] == 20
+  assert final["pbrl/labelled_pairs"] == 20
+  assert final["pbrl/num_sessions"] == 4
+  pbrl, buffer = state.pbrl, state.buffer
+  if config.algo == "rune":
+    assert pbrl.unlabelled is None
+    # The buffer holds the plain learned reward: RUNE's bonus is added at
+    # sampling time only.
+    n = int(buffer.size)
+    plain = reward.mean_reward(pbrl.reward.params, buffer.obs[:n],
+                               buffer.action[:n])
+    np.testing.assert_allclose(buffer.reward[:n], plain, rtol=1e-4,
+                               atol=1e-5)
+    assert float(reward.reward_std(pbrl.reward.params, buffer.obs[:n],
+                                   buffer.action[:n]).mean()) > 1e-4
+    return
+  # SURF: 10 + 10 stored steps (window 5 each side of the 10 labelled), and
+  # inv_label_ratio (10) unlabelled pairs per query of each session.
+  assert pbrl.prefs.obs0.shape[1] == config.reward.segment_length + 10
+  assert int(pbrl.unlabelled.count) == 4 * 5 * config.surf.inv_label_ratio
+  fractions = [_value(r, "pbrl/pseudo_label_fraction") for r in rows]
+  assert any(f is not None for f in fractions)
+  if config.algo == "mrn":
+    assert sum(_value(r, "meta/steps") or 0 for r in rows) > 0
+
+
+def test_rune_update_sees_the_decaying_bonus():
+  trainer = train.Trainer(_probe(rune))
+  ts = trainer.init_state(jax.random.PRNGKey(0))
+  obs = jax.random.normal(jax.random.PRNGKey(2), (8, trainer.obs_size))
+  action = jax.random.uniform(jax.random.PRNGKey(3), (8, trainer.action_size),
+                              minval=-1, maxval=1)
+  batch = Transition(obs=obs, action=action, next_obs=obs,
+                     reward=jnp.arange(8.0), discount=jnp.ones(8))
+  std = reward.reward_std(ts.pbrl.reward.params, batch.obs, batch.action)
+  assert float(std.min()) > 0
+  for step in (0, 200_000):
+    seen = trainer.pbrl.update_reward(
+        ts.replace(env_steps=jnp.asarray(step, jnp.int32)), batch)
+    beta = 0.05 * (1 - 1e-5) ** step
+    np.testing.assert_allclose(seen, batch.reward + beta * std, rtol=1e-5,
+                               atol=1e-7)
+  plain = train.Trainer(_probe(pebble)).pbrl.update_reward(ts, batch)
+  np.testing.assert_array_equal(plain, batch.reward)

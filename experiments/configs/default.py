@@ -9,7 +9,7 @@ from ml_collections import config_dict
 
 def get_config():
   c = config_dict.ConfigDict()
-  c.algo = "sac"  # 'sac' (true reward, the upper bound), 'pebble' or 'mrn'
+  c.algo = "sac"  # a row of mrn_jax.config.ALGORITHMS: 'sac' (true reward, the upper bound), 'pebble', 'surf', 'rune', 'mrn'
   c.task = "cheetah_run"  # a name from mrn_jax.envs.list_tasks()
   c.env_overrides = config_dict.ConfigDict()  # fields of the task's default_config() to replace
   c.seed = 0  # PRNG seed of the whole run (of its first seed with num_seeds > 1)
@@ -55,11 +55,26 @@ def get_config():
   c.reward.reward_batch = 10  # queries per feedback session
   c.reward.num_interact = 20_000  # env steps between feedback sessions
   c.reward.reward_update = 50  # max epochs per training session
-  c.reward.feed_type = 1  # query selection: 0 uniform, 1 disagreement, 2 entropy
+  c.reward.feed_type = 1  # query selection: 0 uniform, 1 disagreement, 2 entropy, 3 k-center, 4 k-center + disagreement, 5 k-center + entropy
   c.reward.large_batch = 10  # candidate multiplier for disagreement/entropy
   c.reward.teacher = "oracle"  # oracle, mistake, noisy, skip, myopic, equal
   c.reward.num_episodes = 100  # most recent episodes queries are drawn from
   c.reward.dataset_capacity = 0  # preference pairs kept; 0 means max_feedback
+  c.reward.surf = False  # train the reward with SURF (the surf section) on any PbRL algo, e.g. MRN
+
+  c.surf = config_dict.ConfigDict()  # SURF (algo 'surf', or reward.surf): REFERENCE.md §1
+  c.surf.window = 5  # extra steps stored on each side of a segment (stored: segment_length + 2·window)
+  c.surf.crop_range = 5  # crop lengths are segment_length ± crop_range, inside the stored window
+  c.surf.inv_label_ratio = 100  # unlabelled pairs drawn per labelled query of a session
+  c.surf.threshold_u = 0.99  # pseudo-label only where the max probability is at least this
+  c.surf.lambda_u = 1.0  # weight of the unlabelled (pseudo-label) loss
+  c.surf.mu = 4  # unlabelled minibatch = mu × reward.batch_size
+  c.surf.reward_update = 1000  # iterations per session: ceil(reward_update × labelled pairs / reward.batch_size)
+  c.surf.unlabelled_capacity = 0  # unlabelled pairs kept (a ring); 0: ten sessions' worth
+
+  c.rune = config_dict.ConfigDict()  # RUNE (algo 'rune'): REFERENCE.md §1
+  c.rune.beta0 = 0.05  # initial weight of the ensemble-std bonus
+  c.rune.decay = 1e-5  # beta_t = beta0 · (1 − decay)^t, t the env step
 
   c.unsup = config_dict.ConfigDict()
   c.unsup.num_unsup_steps = 9000  # PEBBLE state-entropy exploration steps

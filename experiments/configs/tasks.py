@@ -21,6 +21,11 @@ TASKS = {
 # family: (hidden_dim, hidden_depth, batch_size)
 NETWORKS = {"dmc": (1024, 2, 1024), "metaworld": (256, 3, 512)}
 
+# SURF per family: (inv_label_ratio, reward_update). REFERENCE.md gives
+# walker_walk (100, 1000) and hammer (10, 20); the other DMC tasks take
+# walker's values and the other Meta-world tasks hammer's.
+SURF = {"dmc": (100, 1000), "metaworld": (10, 20)}
+
 
 def apply(config, task: str):
   """Sets ``config`` to the paper's values for ``task`` and returns it."""
@@ -41,6 +46,7 @@ def apply(config, task: str):
   config.reward.num_interact = num_interact
   config.reward.reward_update = reward_update
   config.meta.num_meta_steps = n
+  config.surf.inv_label_ratio, config.surf.reward_update = SURF[family]
   return config
 
 
@@ -66,6 +72,8 @@ def tiny(config):
   config.unsup.num_unsup_steps = 500
   config.unsup.reset_update = 10
   config.meta.num_meta_steps = 250
+  config.surf.inv_label_ratio = 10
+  config.surf.reward_update = 50
   return config
 
 

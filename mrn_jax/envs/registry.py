@@ -140,7 +140,7 @@ def lapack_safe_group_size(env, num_envs: int) -> int:
 
 
 def make(name: str, num_envs: Optional[int] = None, *, auto_reset: bool = True,
-         **overrides):
+         reset_shared_axes: tuple[str, ...] = (), **overrides):
   """Builds a registered task.
 
   Args:
@@ -148,6 +148,9 @@ def make(name: str, num_envs: Optional[int] = None, *, auto_reset: bool = True,
     num_envs: number of environments stepped in one ``vmap``; ``None`` returns
       a single (unbatched) env with the episode wrapper only.
     auto_reset: reset finished episodes inside ``step`` (batched envs only).
+    reset_shared_axes: names of enclosing ``vmap`` axes (the trainer's seed
+      axis) the auto-reset decision is shared over, so its ``cond`` stays a
+      ``cond`` under that vmap (``wrappers.AutoResetWrapper``).
     **overrides: values replacing fields of the task's ``default_config()``.
 
   Returns:
@@ -172,6 +175,6 @@ def make(name: str, num_envs: Optional[int] = None, *, auto_reset: bool = True,
   env = wrappers.VmapWrapper(env, num_envs, lapack_safe_group_size(env,
                                                                    num_envs))
   if auto_reset:
-    env = wrappers.AutoResetWrapper(env)
+    env = wrappers.AutoResetWrapper(env, reset_shared_axes)
   return env
 

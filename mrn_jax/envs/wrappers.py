@@ -101,7 +101,20 @@ class AutoResetWrapper(playground_wrapper.Wrapper):
   ``info["terminal_obs"]`` for the replay buffer; ``reward``, ``done``,
   ``metrics`` and ``info["truncation"]`` stay those of the transition that
   ended it.
+
+  Under an enclosing ``vmap`` (the trainer's seed axis) that predicate is
+  batched, and a ``cond`` with a batched predicate becomes a ``select`` that
+  computes the reset on every step: 20× slower for cheetah_run, whose reset
+  runs 200 physics steps. ``shared_axes`` names such vmap axes: the
+  predicate is reduced over them (``lax.psum``), so the ``cond`` stays a
+  ``cond`` and resets all members when any member's episode ended. A member
+  whose envs did not finish keeps its state and its reset key, so each
+  member's trajectory is the one it would have had alone.
   """
+
+  def __init__(self, env, shared_axes: tuple[str, ...] = ()):
+    super().__init__(env)
+    self.shared_axes = tuple(shared_axes)
 
   def reset(self, rng):
     rng, reset_rng = jax.random.split(rng)
@@ -123,7 +136,12 @@ class AutoResetWrapper(playground_wrapper.Wrapper):
     def keep(rng):
       return stepped, rng
 
-    first, reset_rng = jax.lax.cond(jnp.any(done), fresh, keep, reset_rng)
+    any_done = jnp.any(done)
+    shared = any_done
+    if self.shared_axes:  # unbatched over the named vmap axes
+      shared = jax.lax.psum(any_done.astype(jnp.int32), self.shared_axes) > 0
+    first, next_rng = jax.lax.cond(shared, fresh, keep, reset_rng)
+    reset_rng = jnp.where(any_done, next_rng, reset_rng)
 
     def pick(new, old):
       mask = done.reshape(done.shape + (1,) * (old.ndim - done.ndim))

@@ -119,21 +119,28 @@ def recent_indices(dataset: PreferenceDataset, n: int,
 
 
 def first_steps(dataset: PreferenceDataset, index: jax.Array,
-                valid: jax.Array | None = None) -> FirstStepPreferences:
-  """First state-action of both segments of the pairs at ``index``;
-  ``valid`` (default all) becomes the pairs' weight."""
+                valid: jax.Array | None = None,
+                offset: int = 0) -> FirstStepPreferences:
+  """First state-action of both segments of the pairs at ``index`` (the
+  step at ``offset`` of the stored segment: SURF stores ``offset`` extra
+  steps before the labelled ones); ``valid`` (default all) becomes the
+  pairs' weight."""
   weight = (jnp.ones(index.shape) if valid is None
             else valid.astype(jnp.float32))
   return FirstStepPreferences(
-      obs0=dataset.obs0[index, 0], action0=dataset.action0[index, 0],
-      obs1=dataset.obs1[index, 0], action1=dataset.action1[index, 0],
+      obs0=dataset.obs0[index, offset],
+      action0=dataset.action0[index, offset],
+      obs1=dataset.obs1[index, offset],
+      action1=dataset.action1[index, offset],
       label=dataset.label[index], weight=weight)
 
 
 def recent_first_steps(dataset: PreferenceDataset, n: int,
-                       key: jax.Array | None = None) -> FirstStepPreferences:
+                       key: jax.Array | None = None,
+                       offset: int = 0) -> FirstStepPreferences:
   """MRN's outer-loss preferences: the most recent ``n`` pairs, shuffled if a
-  key is given (REFERENCE §1, bilevel step 5). With fewer than ``n`` stored
-  pairs the missing ones have weight 0. Requires count ≥ 1."""
+  key is given (REFERENCE §1, bilevel step 5), at step ``offset`` of the
+  stored segments (:func:`first_steps`). With fewer than ``n`` stored pairs
+  the missing ones have weight 0. Requires count ≥ 1."""
   index, valid = recent_indices(dataset, n, key)
-  return first_steps(dataset, index, valid)
+  return first_steps(dataset, index, valid, offset)

@@ -25,7 +25,7 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
   Args:
     teacher: from :func:`make_teacher`.
     trainer: from :func:`make_reward_trainer`.
-    feed_type: 0 uniform, 1 disagreement, 2 entropy.
+    feed_type: 0–5 (``selection.FEED_TYPES``).
     num_queries: ``reward_batch``.
     segment_length: H (50).
     large_batch: candidate multiplier (10).
@@ -46,15 +46,11 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
               store: episodes.EpisodeStore, key: jax.Array, first=False,
               budget_left=None):
     select_key, teacher_key, train_key = jax.random.split(key, 3)
-    pairs = _select(store, select_key, reward_state.params, first, feed_type,
-                    num_queries, segment_length, large_batch)
-    margin = teachers.segment_margin(
-        episodes.recent_mean_return(store, margin_episodes), segment_length,
-        store.episode_length)
-    label, valid = teacher(pairs.reward0, pairs.reward1, teacher_key,
-                           teacher.thresholds(margin))
-    if budget_left is not None:  # never label more than the budget allows
-      valid = valid & (jnp.cumsum(valid) <= budget_left)
+    pairs, label, valid, margin = _labelled_queries(
+        teacher, store, select_key, teacher_key, reward_state.params, first,
+        prefs, budget_left, feed_type=feed_type, num_queries=num_queries,
+        segment_length=segment_length, window=0, large_batch=large_batch,
+        margin_episodes=margin_episodes)
     prefs = preferences.append(prefs, pairs.obs0, pairs.action0, pairs.obs1,
                                pairs.action1, label, valid)
     reward_state, metrics = trainer(reward_state, prefs, train_key)
@@ -65,9 +61,30 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
   return session
 
 
+def _labelled_queries(teacher, store, select_key, teacher_key, params, first,
+                      labelled, budget_left, *, feed_type, num_queries,
+                      segment_length, window, large_batch, margin_episodes):
+  """Selects the session's pairs of ``segment_length + 2·window`` steps and
+  has the teacher label their central ``segment_length`` steps (thresholds
+  from the last ``margin_episodes`` episodes); never more valid labels than
+  ``budget_left``. Returns ``(pairs, label, valid, margin)``."""
+  pairs = _select(store, select_key, params, first, feed_type, num_queries,
+                  segment_length + 2 * window, large_batch, labelled)
+  margin = teachers.segment_margin(
+      episodes.recent_mean_return(store, margin_episodes), segment_length,
+      store.episode_length)
+  label, valid = teacher(surf.central(pairs.reward0, window),
+                         surf.central(pairs.reward1, window), teacher_key,
+                         teacher.thresholds(margin))
+  if budget_left is not None:  # never label more than the budget allows
+    valid = valid & (jnp.cumsum(valid) <= budget_left)
+  return pairs, label, valid, margin
+
+
 def _select(store, key, params, first, feed_type, num_queries, length,
-            large_batch):
-  """Uniform pairs if ``first`` (traced) or feed_type 0, else selected."""
+            large_batch, labelled):
+  """Uniform pairs if ``first`` (traced) or feed_type 0, else selected
+  (k-center, feed types 3–5, against the ``labelled`` pairs)."""
   uniform = lambda: episodes.sample_segment_pairs(store, key, num_queries,
                                                   length)
   if feed_type == 0:
@@ -76,7 +93,8 @@ def _select(store, key, params, first, feed_type, num_queries, length,
       jnp.asarray(first), uniform,
       lambda: selection.select_queries(
           store, key, params, feed_type=feed_type, num_queries=num_queries,
-          segment_length=length, large_batch=large_batch))
+          segment_length=length, large_batch=large_batch,
+          labelled=labelled))
 
 
 def make_surf_feedback_session(teacher: teachers.Teacher, trainer, *,
@@ -93,23 +111,22 @@ def make_surf_feedback_session(teacher: teachers.Teacher, trainer, *,
   iterations of ``trainer`` (from :func:`make_surf_trainer`).
 
   Returns:
-    ``session(reward_state, labelled, unlabelled, store, key, first) ->
-    (reward_state, labelled, unlabelled, metrics)``.
+    ``session(reward_state, labelled, unlabelled, store, key, first,
+    budget_left) -> (reward_state, labelled, unlabelled, metrics)``, with
+    ``first`` and ``budget_left`` as in :func:`make_feedback_session`.
   """
   feed_type = selection.validate_feed_type(feed_type)
   stored = segment_length + 2 * window
   num_unlabelled = num_queries * inv_label_ratio
 
-  def session(reward_state, labelled, unlabelled, store, key, first=False):
+  def session(reward_state, labelled, unlabelled, store, key, first=False,
+              budget_left=None):
     select_key, teacher_key, u_key, train_key = jax.random.split(key, 4)
-    pairs = _select(store, select_key, reward_state.params, first, feed_type,
-                    num_queries, stored, large_batch)
-    margin = teachers.segment_margin(
-        episodes.recent_mean_return(store, margin_episodes), segment_length,
-        store.episode_length)
-    label, valid = teacher(surf.central(pairs.reward0, window),
-                           surf.central(pairs.reward1, window), teacher_key,
-                           teacher.thresholds(margin))
+    pairs, label, valid, margin = _labelled_queries(
+        teacher, store, select_key, teacher_key, reward_state.params, first,
+        labelled, budget_left, feed_type=feed_type, num_queries=num_queries,
+        segment_length=segment_length, window=window, large_batch=large_batch,
+        margin_episodes=margin_episodes)
     labelled = preferences.append(labelled, pairs.obs0, pairs.action0,
                                   pairs.obs1, pairs.action1, label, valid)
     extra = episodes.sample_segment_pairs(store, u_key, num_unlabelled, stored)

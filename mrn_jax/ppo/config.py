@@ -1,0 +1,68 @@
+"""Validation of a PPO experiment config (the ``ppo`` section and the
+general fields the on-policy trainer reads); every error names its field."""
+
+from __future__ import annotations
+
+import math
+
+from mrn_jax import config as config_lib
+from mrn_jax.ppo import networks
+
+CLIP_SCHEDULES = ("constant", "linear")
+
+
+def _number(config, field: str, ok, expected: str):
+  value = config.ppo[field]
+  good = (isinstance(value, (int, float)) and not isinstance(value, bool)
+          and math.isfinite(value) and ok(value))
+  config_lib._check(good, f"ppo.{field}", f"must be {expected}, got {value!r}")
+
+
+def validate_ppo(config) -> None:
+  """Raises :class:`mrn_jax.config.ConfigError` naming the first bad field.
+
+  Checks the ``ppo`` section and how it fits the run: a chunk
+  (``log_frequency``) is whole iterations of ``num_envs × unroll_length``
+  steps, and a minibatch fits in a rollout (an epoch drops the remainder of
+  a rollout that is not whole minibatches: a different random remainder
+  each epoch).
+  """
+  check, positive_int = config_lib._check, config_lib._positive_int
+  check("ppo" in config, "ppo", "missing: a PPO config needs a ppo section "
+        "(experiments/configs/ppo.py::add_ppo_fields)")
+  for field in ("num_envs", "num_train_steps", "eval_frequency",
+                "num_eval_episodes", "log_frequency", "ppo.unroll_length",
+                "ppo.minibatch_size", "ppo.num_epochs", "ppo.hidden_dim",
+                "ppo.hidden_depth"):
+    positive_int(config, field)
+  p = config.ppo
+  rollout = config.num_envs * p.unroll_length
+  check(config.log_frequency % rollout == 0, "log_frequency",
+        f"{config.log_frequency} must be a multiple of num_envs × "
+        f"ppo.unroll_length ({config.num_envs} × {p.unroll_length} = "
+        f"{rollout}): a chunk is whole PPO iterations")
+  check(p.minibatch_size <= rollout, "ppo.minibatch_size",
+        f"{p.minibatch_size} is larger than a rollout (num_envs × "
+        f"ppo.unroll_length = {rollout})")
+  for field in ("eval_frequency", "num_train_steps"):
+    check(config[field] % config.log_frequency == 0, field,
+          f"{config[field]} must be a multiple of log_frequency "
+          f"({config.log_frequency})")
+  _number(config, "lr", lambda v: v > 0, "a finite number > 0")
+  _number(config, "clip", lambda v: 0 < v < 1, "in (0, 1)")
+  _number(config, "gae_lambda", lambda v: 0 <= v <= 1, "in [0, 1]")
+  _number(config, "discount", lambda v: 0 < v <= 1, "in (0, 1]")
+  for field in ("entropy_coef", "value_coef"):
+    _number(config, field, lambda v: v >= 0, "a finite number >= 0")
+  _number(config, "max_grad_norm", lambda v: v > 0, "a finite number > 0")
+  _number(config, "obs_clip", lambda v: v > 0, "a finite number > 0")
+  _number(config, "init_log_std", lambda v: True, "a finite number")
+  for field in ("normalize_observations", "normalize_advantages"):
+    check(isinstance(p[field], bool), f"ppo.{field}",
+          f"must be True or False, got {p[field]!r}")
+  check(p.clip_schedule in CLIP_SCHEDULES, "ppo.clip_schedule",
+        f"unknown schedule {p.clip_schedule!r}; valid: "
+        f"{', '.join(CLIP_SCHEDULES)}")
+  check(p.activation in networks.ACTIVATIONS, "ppo.activation",
+        f"unknown activation {p.activation!r}; valid: "
+        f"{', '.join(networks.ACTIVATIONS)}")

@@ -1,0 +1,62 @@
+"""What a PPO rollout records, the reward it learns from, and the episode
+bookkeeping of the training envs."""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class Transition(NamedTuple):
+  """One vectorised env step of a rollout (raw observations).
+
+  Attributes:
+    obs: (E, obs_size) the observations acted on.
+    action: (E, action_size) the sampled actions, before clipping.
+    log_prob: (E,) their log-probability under the behaviour policy.
+    reward: (E,) the reward learned from (``reward_fn``'s).
+    termination: (E,) 1 where the step reached a terminal state.
+    truncation: (E,) 1 where the episode hit its time limit.
+    next_obs: (E, obs_size) the step's own next observation (before any
+      auto-reset: ``info["terminal_obs"]``).
+  """
+
+  obs: jax.Array
+  action: jax.Array
+  log_prob: jax.Array
+  reward: jax.Array
+  termination: jax.Array
+  truncation: jax.Array
+  next_obs: jax.Array
+
+
+def true_reward(ts, obs, action, next_state):
+  """The env's true reward of the step (PPO's reward)."""
+  del ts, obs, action
+  return next_state.reward
+
+
+# The one place the learned-from reward is chosen: algo ->
+# reward_fn(ts, obs, action, next_state) -> (num_envs,) rewards, with ``ts``
+# the PPOState before the step (PrefPPO reads its reward model in ts.pbrl),
+# ``obs`` raw, ``action`` the clipped action the env executed.
+REWARD_FNS: dict[str, Callable] = {"ppo": true_reward}
+
+
+def record_episodes(episode_return, recent_returns, num_episodes, reward,
+                    done):
+  """Adds a step's true ``reward`` to the running episode returns and, where
+  episodes ended (``done``), pushes their mean onto ``recent_returns`` (as
+  the SAC trainer does). Returns the three updated."""
+  episode_return = episode_return + reward
+  ended = done > 0
+  num_ended = ended.sum()
+  finished = jnp.where(ended, episode_return, 0.0).sum()
+  recent_returns = jax.lax.cond(
+      num_ended > 0,
+      lambda r: jnp.roll(r, 1).at[0].set(finished / num_ended),
+      lambda r: r, recent_returns)
+  return (jnp.where(ended, 0.0, episode_return), recent_returns,
+          num_episodes + num_ended)

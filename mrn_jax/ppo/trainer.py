@@ -1,0 +1,245 @@
+"""The on-policy PPO trainer, driven by :func:`mrn_jax.train.train`.
+
+One jitted chunk (``log_frequency`` env steps) is a ``lax.scan`` over
+iterations of: a rollout of ``ppo.unroll_length`` vectorised env steps
+(auto-reset envs, the stochastic policy on normalised observations), GAE
+(:func:`mrn_jax.ppo.losses.gae`; time limits bootstrap from the value of the
+episode's last observation), an update of the running observation statistics
+with the rollout, and ``ppo.num_epochs`` epochs of minibatch Adam steps
+(:class:`mrn_jax.ppo.learner.PPO`). Observations are normalised with the
+statistics of the rollout's start everywhere that rollout is used (acting,
+values, update), so the behaviour log-probabilities stay exact.
+
+The reward PPO learns from is ``reward_fn(ts, obs, action, next_state)``,
+chosen once, in :data:`REWARD_FNS` (or passed in): the env's true reward for
+``ppo``; PrefPPO plugs in its learned reward. Episode bookkeeping always uses
+the true reward. With ``num_seeds`` > 1 the chunk and the evaluation are
+vmapped over a leading seed axis (:mod:`mrn_jax.seeds`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import flax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from mrn_jax import devices as devices_lib, envs, evaluation
+from mrn_jax import seeds as seeds_lib
+from mrn_jax import train as train_lib
+from mrn_jax.ppo import config as ppo_config, learner as learner_lib
+from mrn_jax.ppo import losses, networks
+from mrn_jax.ppo import rollout as rollout_lib
+from mrn_jax.ppo.rollout import REWARD_FNS, Transition
+
+
+@flax.struct.dataclass
+class PPOState:
+  """Everything a PPO run carries; checkpointed and resumed whole.
+
+  Attributes:
+    params: ``{"policy": ..., "value": ...}`` network parameters.
+    opt_state: their Adam state (with gradient clipping).
+    obs_stats: running observation statistics (:class:`RunningStats`).
+    env_state: the batched environment state.
+    key: the run's PRNG key.
+    env_steps: environment steps taken so far (all envs together).
+    episode_return: (num_envs,) true return of the running episodes.
+    recent_returns: true returns of the last finished training episodes.
+    num_episodes: finished training episodes.
+    pbrl: the preference learner (PrefPPO), ``None`` for PPO.
+  """
+
+  params: Any
+  opt_state: Any
+  obs_stats: networks.RunningStats
+  env_state: Any
+  key: jax.Array
+  env_steps: jax.Array
+  episode_return: jax.Array
+  recent_returns: jax.Array
+  num_episodes: jax.Array
+  pbrl: Any = None
+
+
+class PPOTrainer:
+  """Builds every pure function of a PPO run from a config.
+
+  Duck-types :class:`mrn_jax.train.Trainer` for :func:`mrn_jax.train.train`:
+  ``init_run_state``, ``train_chunk``, ``evaluate`` / ``eval_args`` /
+  ``eval_keys`` / ``run_eval``, ``placement``, ``seeds``, ``pbrl``.
+
+  Args:
+    config: an experiment config with a ``ppo`` section
+      (``experiments/configs/ppo.py``).
+    reward_fn: overrides ``REWARD_FNS[config.algo]``.
+  """
+
+  def __init__(self, config, reward_fn: Callable | None = None):
+    ppo_config.validate_ppo(config)
+    if reward_fn is None and config.algo not in REWARD_FNS:
+      raise ValueError(f"no reward for algo {config.algo!r} in REWARD_FNS "
+                       f"({', '.join(REWARD_FNS)}); pass reward_fn")
+    self.config = config
+    self.reward_fn = reward_fn or REWARD_FNS[config.algo]
+    overrides = dict(config.env_overrides)
+    self.episode_length = int(
+        envs.task_config(config.task, **overrides).episode_length)
+    self.env = envs.make(config.task, num_envs=config.num_envs, **overrides)
+    self.eval_env = envs.make(config.task, num_envs=config.num_eval_episodes,
+                              auto_reset=False, **overrides)
+    p = config.ppo
+    self.obs_size = int(np.prod(self.env.observation_size))
+    self.learner = learner_lib.PPO(learner_lib.PPOConfig(
+        obs_size=self.obs_size, action_size=int(self.env.action_size),
+        hidden_sizes=(p.hidden_dim,) * p.hidden_depth,
+        activation=p.activation, init_log_std=p.init_log_std, lr=p.lr,
+        max_grad_norm=p.max_grad_norm, value_coef=p.value_coef,
+        entropy_coef=p.entropy_coef, num_epochs=p.num_epochs,
+        minibatch_size=p.minibatch_size,
+        normalize_advantages=p.normalize_advantages))
+    # Jitted once here: a fresh jax.jit per state would recompile each time.
+    self._init_learner = jax.jit(self.learner.init)
+    self._reset_envs = jax.jit(self.env.reset)
+    self.steps_per_iteration = config.num_envs * p.unroll_length
+    self.iterations_per_chunk = (config.log_frequency //
+                                 self.steps_per_iteration)
+    self.num_seeds = int(config.get("num_seeds", 1))
+    self.seeds = [config.seed + i for i in range(self.num_seeds)]
+    seeded = self.num_seeds > 1
+    evaluate = evaluation.make_evaluator(self.eval_env, self._eval_policy,
+                                         self.episode_length)
+    self.evaluate = jax.jit(jax.vmap(evaluate) if seeded else evaluate)
+    chunk = seeds_lib.over_seeds(self._chunk) if seeded else self._chunk
+    self.placement = devices_lib.Placement(
+        self.num_seeds, config.num_envs,
+        devices_lib.local_devices(config.get("num_devices", 0)))
+    self.train_chunk = jax.jit(self.placement.wrap(chunk), donate_argnums=0)
+    self.pbrl = None
+
+  # -- state ---------------------------------------------------------------
+  def init_run_state(self) -> PPOState:
+    """:meth:`init_state` of ``config.seed``, or of every seed stacked on a
+    leading axis (:mod:`mrn_jax.seeds`), placed on the devices."""
+    states = [self.init_state(jax.random.PRNGKey(s)) for s in self.seeds]
+    ts = states[0] if self.num_seeds == 1 else seeds_lib.stack(states)
+    return self.placement.put(ts)
+
+  def init_state(self, key) -> PPOState:
+    params_key, env_key, key = jax.random.split(key, 3)
+    params, opt_state = self._init_learner(params_key)
+    ts = PPOState(
+        params=params, opt_state=opt_state,
+        obs_stats=networks.init_stats(self.obs_size),
+        env_state=self._reset_envs(env_key), key=key,
+        env_steps=jnp.zeros((), jnp.int32),
+        episode_return=jnp.zeros((self.config.num_envs,)),
+        recent_returns=jnp.zeros((train_lib.NUM_RECENT_RETURNS,)),
+        num_episodes=jnp.zeros((), jnp.int32))
+    # Distinct, strongly typed buffers, so the chunk can donate the state
+    # and its output matches its input without a recompile.
+    return jax.tree.map(lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts)
+
+  # -- one iteration -------------------------------------------------------
+  def _normalize(self, stats, obs):
+    p = self.config.ppo
+    if not p.normalize_observations:
+      return obs
+    return networks.normalize(stats, obs, p.obs_clip)
+
+  def _env_step(self, ts: PPOState, key):
+    obs = ts.env_state.obs
+    action, log_prob = self.learner.sample_action(
+        ts.params["policy"], self._normalize(ts.obs_stats, obs), key)
+    env_action = jnp.clip(action, -1.0, 1.0)
+    env_state = self.env.step(ts.env_state, env_action)
+    truncation = env_state.info["truncation"]
+    step = Transition(
+        obs=obs, action=action, log_prob=log_prob,
+        reward=self.reward_fn(ts, obs, env_action, env_state),
+        termination=env_state.done * (1.0 - truncation),
+        truncation=truncation, next_obs=env_state.info["terminal_obs"])
+    episode_return, recent, num_episodes = rollout_lib.record_episodes(
+        ts.episode_return, ts.recent_returns, ts.num_episodes,
+        env_state.reward, env_state.done)  # true reward, for logging
+    ts = ts.replace(env_state=env_state, episode_return=episode_return,
+                    recent_returns=recent, num_episodes=num_episodes,
+                    env_steps=ts.env_steps + self.config.num_envs)
+    return ts, step
+
+  def _clip(self, env_steps):
+    """The surrogate's ε now: constant, or linearly decayed to 0 at
+    ``num_train_steps`` (SB3's schedule of B-Pref's ``clip_init``)."""
+    p = self.config.ppo
+    if p.clip_schedule == "constant":
+      return jnp.asarray(p.clip, jnp.float32)
+    remaining = 1.0 - env_steps / self.config.num_train_steps
+    return p.clip * jnp.clip(remaining, 0.0, 1.0).astype(jnp.float32)
+
+  def _iteration(self, ts: PPOState, _):
+    p = self.config.ppo
+    key, update_key = jax.random.split(ts.key)
+    step_keys = jax.random.split(key, p.unroll_length + 1)
+    ts, rollout = jax.lax.scan(self._env_step, ts.replace(key=step_keys[0]),
+                               step_keys[1:])
+    stats, params = ts.obs_stats, ts.params
+    value = lambda obs: self.learner.value(params["value"],
+                                           self._normalize(stats, obs))
+    values = value(rollout.obs)
+    advantages, targets = losses.gae(
+        rollout.reward, values, value(ts.env_state.obs), rollout.termination,
+        rollout.truncation, value(rollout.next_obs), lam=p.gae_lambda,
+        gamma=p.discount)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])
+    batch = learner_lib.Batch(
+        obs=flat(self._normalize(stats, rollout.obs)),
+        action=flat(rollout.action), log_prob=flat(rollout.log_prob),
+        advantage=flat(advantages), target=flat(targets))
+    clip = self._clip(ts.env_steps)
+    params, opt_state, metrics = self.learner.update(
+        params, ts.opt_state, batch, update_key, clip)
+    if p.normalize_observations:
+      stats = networks.update_stats(stats, rollout.obs)
+    metrics.update({
+        "training/clip": clip,
+        "training/explained_variance": losses.explained_variance(values,
+                                                                 targets),
+        "training/reward_mean": rollout.reward.mean(),
+        "training/action_std": jnp.exp(params["policy"]["params"]["log_std"]
+                                       ).mean()})
+    return ts.replace(params=params, opt_state=opt_state,
+                      obs_stats=stats), metrics
+
+  def _chunk(self, ts: PPOState):
+    ts, metrics = jax.lax.scan(self._iteration, ts, None,
+                               length=self.iterations_per_chunk)
+    metrics = jax.tree.map(jnp.mean, metrics)
+    metrics["training/episode_return_recent"] = ts.recent_returns[0]
+    # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
+    metrics["health/policy_param_norm"] = optax.tree.norm(ts.params["policy"])
+    metrics["health/value_param_norm"] = optax.tree.norm(ts.params["value"])
+    metrics[train_lib.PRESENT_KEY] = {}  # every metric is in every chunk
+    return ts, metrics
+
+  # -- evaluation ----------------------------------------------------------
+  def _eval_policy(self, policy_args, obs):
+    policy_params, stats = policy_args
+    return self.learner.deterministic_action(policy_params,
+                                             self._normalize(stats, obs))
+
+  def eval_args(self, ts: PPOState, keys):
+    """The arguments of :attr:`evaluate` for the state ``ts``."""
+    return (ts.params["policy"], ts.obs_stats), keys
+
+  def eval_keys(self, step: int):
+    """The key(s) of the evaluation at ``step`` (one per seed if seeded)."""
+    keys = [train_lib.eval_key(s, step) for s in self.seeds]
+    return keys[0] if self.num_seeds == 1 else jnp.stack(keys)
+
+  def run_eval(self, ts: PPOState, step: int) -> list[dict]:
+    """The evaluation at ``step``: one host metrics dict per seed."""
+    metrics = self.evaluate(*self.eval_args(ts, self.eval_keys(step)))
+    return train_lib.host_metrics(metrics, self.num_seeds)
