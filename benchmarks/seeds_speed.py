@@ -3,7 +3,7 @@
 Usage::
 
   python benchmarks/seeds_speed.py [--seeds 1,3,5] [--algo sac] [--rounds 3]
-      [--task walker_walk] [--out results.json]
+      [--task walker_walk] [--reset_only] [--out results.json]
 
 For each ``num_seeds`` S, the trainer of ``<algo>.py:<task>_cpu`` (256×2,
 batch 256, 4 envs, one update per env step) is built with ``num_seeds = S``,
@@ -14,10 +14,13 @@ per seed, and the speed-up against running S seeds one after another with
 the one-seed program (S × its chunk time / the S-seed chunk time).
 
 Also timed, as the cost of the auto-reset under vmap: 100 steps of the
-task's batched env for S seeds of 4 envs each, once as ``jax.vmap`` over
-seeds of the 4-env env (its batch-level reset ``lax.cond`` becomes a select
-that computes a reset every step) and once as one 4·S-env env (the cond
-stays a branch that runs only when an episode ends).
+task's batched env for S seeds of 4 envs each, as ``jax.vmap`` over seeds
+of the 4-env env, once with the reset decision per seed (its batch-level
+``lax.cond`` becomes a select that computes a reset every step: the code
+before ``reset_shared_axes``), once shared over the seed axis as the trainer
+does (the cond stays a cond), and once as one 4·S-env env. cheetah_run's
+reset runs 200 physics steps, so its select costs the most
+(``--task cheetah_run``).
 """
 
 from __future__ import annotations
@@ -84,6 +87,7 @@ def reset_cost(task, seeds, rounds, results):
     if s == 1:
       continue
     per_seed = envs.make(task, num_envs=4)
+    shared = envs.make(task, num_envs=4, reset_shared_axes=("seeds",))
     flat = envs.make(task, num_envs=4 * s)
 
     def rollout(env):
@@ -99,6 +103,8 @@ def reset_cost(task, seeds, rounds, results):
 
     keys = jax.random.split(jax.random.PRNGKey(0), s)
     fns = {"vmap": (jax.jit(jax.vmap(rollout(per_seed))), keys),
+           "shared": (jax.jit(jax.vmap(rollout(shared), axis_name="seeds")),
+                      keys),
            "flat": (jax.jit(rollout(flat)), keys[0])}
     times = {}
     for name, (fn, key) in fns.items():
@@ -109,11 +115,13 @@ def reset_cost(task, seeds, rounds, results):
         jax.block_until_ready(fn(key))
         samples.append(time.perf_counter() - start)
       times[name] = statistics.median(samples)
-    results[f"env_100_steps_s/vmap/seeds_{s}"] = times["vmap"]
-    results[f"env_100_steps_s/flat/seeds_{s}"] = times["flat"]
-    print(f"  env, {s} seeds × 4 envs, 100 steps: vmap over seeds "
-          f"{times['vmap']:.3f} s, one {4 * s}-env batch {times['flat']:.3f} "
-          f"s ({times['vmap'] / times['flat']:.2f}×)", flush=True)
+    for name, seconds in times.items():
+      results[f"env_100_steps_s/{name}/seeds_{s}"] = seconds
+    print(f"  {task}, {s} seeds × 4 envs, 100 steps: vmap, reset per seed "
+          f"(select) {times['vmap']:.3f} s; vmap, reset shared over seeds "
+          f"(cond) {times['shared']:.3f} s; one {4 * s}-env batch "
+          f"{times['flat']:.3f} s; select / cond "
+          f"{times['vmap'] / times['shared']:.1f}×", flush=True)
 
 
 def main(argv=None):
@@ -123,10 +131,13 @@ def main(argv=None):
   parser.add_argument("--task", default="walker_walk")
   parser.add_argument("--rounds", type=int, default=3)
   parser.add_argument("--out", default="")
+  parser.add_argument("--reset_only", action="store_true",
+                      help="time only the auto-reset's cost under vmap")
   args = parser.parse_args(argv)
   seeds = sorted(int(s) for s in args.seeds.split(","))
   results = {}
-  chunk_times(args.algo, args.task, seeds, args.rounds, results)
+  if not args.reset_only:
+    chunk_times(args.algo, args.task, seeds, args.rounds, results)
   reset_cost(args.task, seeds, args.rounds, results)
   sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
   import run  # benchmarks/run.py, beside this script

@@ -33,6 +33,7 @@ ALGORITHMS = {
     "rune": Algorithm(learns_reward=True, rune=True),
     "mrn": Algorithm(learns_reward=True, meta=True),
     "ppo": Algorithm(learns_reward=False, on_policy=True),  # true reward
+    "prefppo": Algorithm(learns_reward=True, on_policy=True),
 }
 ALGOS = tuple(ALGORITHMS)
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")

@@ -1,6 +1,7 @@
-"""The preference-learning phases of the trainer: PEBBLE, SURF, RUNE, MRN.
+"""The preference-learning phases of the SAC trainer: PEBBLE, SURF, RUNE, MRN.
 
-Composes the reward learner (``mrn_jax.reward``), PEBBLE's state entropy
+Composes the reward learning phases (:mod:`mrn_jax.pbrl_phases`, shared with
+PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
 (``mrn_jax.pebble``), MRN's bilevel step (``mrn_jax.meta``) and SAC for
 :class:`mrn_jax.train.Trainer`. What each algorithm adds to PEBBLE is its
 row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
@@ -28,40 +29,13 @@ at time-limit ends.
 
 from __future__ import annotations
 
-import flax
 import jax
 import jax.numpy as jnp
 
-from typing import Any
+from mrn_jax import meta, pebble, replay, reward, train as train_lib
+from mrn_jax.pbrl_phases import PbRLState, RewardPhases
 
-from mrn_jax import config as config_lib, meta, pebble, replay, reward
-from mrn_jax import seeds as seeds_lib, train as train_lib
-
-
-@flax.struct.dataclass
-class PbRLState:
-  """The preference learner's part of the train state.
-
-  Attributes:
-    reward: the reward ensemble and its Adam state.
-    prefs: the preference dataset.
-    episodes: the last episodes, queries are drawn from them.
-    entropy_stats: running std of the k-NN distance (PEBBLE).
-    total_feedback: labels spent so far.
-    num_sessions: feedback sessions so far.
-    accuracy: the reward model's training accuracy after the last session.
-    unlabelled: SURF's unlabelled pairs (a dataset whose labels are unused);
-      None without SURF.
-  """
-
-  reward: reward.RewardLearnerState
-  prefs: reward.PreferenceDataset
-  episodes: reward.EpisodeStore
-  entropy_stats: pebble.RunningMeanStd
-  total_feedback: jax.Array
-  num_sessions: jax.Array
-  accuracy: jax.Array
-  unlabelled: Any = None
+__all__ = ["PbRLState", "PbRLPhases", "bilevel_sac_step"]
 
 
 def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
@@ -92,84 +66,18 @@ def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
   return params, opt_state, sac_state, {**sac_metrics, **metrics}
 
 
-class PbRLPhases:
-  """PbRL phases over a :class:`mrn_jax.train.Trainer`, for the config's
-  row of ``mrn_jax.config.ALGORITHMS``."""
-
-  def __init__(self, trainer):
-    self.trainer = trainer
-    self.config = config = trainer.config
-    r = config.reward
-    self.algorithm = config_lib.algorithm(config)
-    self.optimizer = reward.make_reward_optimizer(r.lr)
-    self.teacher = reward.make_teacher(r.teacher)
-    # Extra steps stored on each side of a segment (SURF's window).
-    self.window = config.surf.window if self.algorithm.surf else 0
-    if self.algorithm.surf:
-      s = config.surf
-      self.session = reward.make_surf_feedback_session(
-          self.teacher, reward.make_surf_trainer(
-              self.optimizer, batch_size=r.batch_size, mu=s.mu,
-              threshold_u=s.threshold_u, lambda_u=s.lambda_u,
-              window=s.window, crop_range=s.crop_range),
-          feed_type=r.feed_type, num_queries=r.reward_batch,
-          inv_label_ratio=s.inv_label_ratio, reward_update=s.reward_update,
-          segment_length=r.segment_length, window=s.window,
-          large_batch=r.large_batch, batch_size=r.batch_size)
-    else:
-      self.session = reward.make_feedback_session(
-          self.teacher, reward.make_reward_trainer(
-              self.optimizer, max_epochs=r.reward_update,
-              batch_size=r.batch_size),
-          feed_type=r.feed_type, num_queries=r.reward_batch,
-          segment_length=r.segment_length, large_batch=r.large_batch)
-    self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
-    feedback = self._feedback
-    if trainer.num_seeds > 1:
-      feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
-    self.feedback = jax.jit(trainer.placement.wrap(feedback),
-                            donate_argnums=0)
+class PbRLPhases(RewardPhases):
+  """PbRL phases over a :class:`mrn_jax.train.Trainer` (SAC), for the
+  config's row of ``mrn_jax.config.ALGORITHMS``: the reward SAC's updates
+  see, the update branches, MRN's bilevel step, and what a feedback session
+  does to SAC (:meth:`after_session`); the reward learning itself is
+  :class:`mrn_jax.pbrl_phases.RewardPhases`."""
 
   @property
   def is_mrn(self) -> bool:
     return self.algorithm.meta
 
-  def unlabelled_capacity(self) -> int:
-    """SURF's unlabelled ring: ``surf.unlabelled_capacity``, or ten
-    sessions' worth (at most the whole budget's)."""
-    cfg = self.config
-    r, s = cfg.reward, cfg.surf
-    sessions = min(10, -(-r.max_feedback // r.reward_batch))
-    return s.unlabelled_capacity or sessions * r.reward_batch * s.inv_label_ratio
-
-  def init(self, key) -> PbRLState:
-    t, r = self.trainer, self.config.reward
-    stored = r.segment_length + 2 * self.window
-    unlabelled = None
-    if self.algorithm.surf:
-      unlabelled = reward.init_preferences(self.unlabelled_capacity(), stored,
-                                           t.obs_size, t.action_size)
-    return PbRLState(
-        reward=reward.init_reward_learner(
-            key, t.obs_size, t.action_size, n_members=r.ensemble_size,
-            hidden_size=r.hidden_dim, depth=r.hidden_depth,
-            optimizer=self.optimizer),
-        prefs=reward.init_preferences(
-            r.dataset_capacity or r.max_feedback, stored, t.obs_size,
-            t.action_size),
-        episodes=reward.init_episode_store(
-            self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
-            max_episodes=r.num_episodes),
-        entropy_stats=pebble.init_running_stats(),
-        total_feedback=jnp.zeros((), jnp.int32),
-        num_sessions=jnp.zeros((), jnp.int32),
-        accuracy=jnp.zeros(()),
-        unlabelled=unlabelled)
-
   # -- inside the scan -----------------------------------------------------
-  def reward_fn(self, params):
-    return lambda obs, action: reward.mean_reward(params, obs, action)
-
   def update_reward(self, ts, batch):
     """The reward the SAC update sees on a batch of the buffer: its stored
     (relabelled) r̂, plus for RUNE β_t · ensemble std of r̂ on the batch,
@@ -184,11 +92,6 @@ class PbRLPhases:
   def reward_for_insert(self, ts, obs, action):
     """The learned reward of new transitions (the buffer stays relabelled)."""
     return reward.mean_reward(ts.pbrl.reward.params, obs, action)
-
-  def record_step(self, pbrl: PbRLState, obs, action, true_reward, done):
-    del done  # fixed-length episodes: the store counts steps itself
-    return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
-                                                 true_reward))
 
   def update_branches(self, ts):
     """The update switch's branches and index at ``ts.env_steps``: none
@@ -334,39 +237,18 @@ class PbRLPhases:
     ts = ts.replace(sac=sac_state, pbrl=pbrl)  # relabel: bilevel_update
     return ts, metrics
 
-  def chunk_metrics(self, ts) -> dict:
-    return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
-            "pbrl/labelled_pairs": ts.pbrl.prefs.count.astype(jnp.float32),
-            "pbrl/reward_accuracy": ts.pbrl.accuracy,
-            "pbrl/num_sessions": ts.pbrl.num_sessions.astype(jnp.float32)}
-
   # -- between chunks (Python-driven) --------------------------------------
-  def _feedback(self, ts, key, first):
-    """One feedback session, relabel; at the first, critic reset + catch-up.
+  def after_session(self, ts, first, keys):
+    """After a session: relabel the buffer with the new r̂; at the first,
+    reset the critic (fresh parameters and optimizer) and run
+    ``reset_update`` catch-up SAC updates (REFERENCE §1, PEBBLE).
 
     ``first`` is traced, so the first and later sessions share one program.
     """
     cfg = self.config
-    session_key, reset_key, update_key = jax.random.split(key, 3)
-    pbrl = ts.pbrl
-    budget_left = cfg.reward.max_feedback - pbrl.total_feedback
-    if self.algorithm.surf:
-      learner, prefs, unlabelled, metrics = self.session(
-          pbrl.reward, pbrl.prefs, pbrl.unlabelled, pbrl.episodes,
-          session_key, first, budget_left)
-      pbrl = pbrl.replace(unlabelled=unlabelled)
-    else:
-      learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
-                                             pbrl.episodes, session_key,
-                                             first, budget_left)
-    labelled = metrics["reward/labelled"].astype(jnp.int32)
-    pbrl = pbrl.replace(reward=learner, prefs=prefs,
-                        total_feedback=pbrl.total_feedback + labelled,
-                        num_sessions=pbrl.num_sessions + 1,
-                        accuracy=metrics["reward/accuracy"])
-    ts = ts.replace(pbrl=pbrl,
-                    buffer=replay.relabel(ts.buffer,
-                                          self.reward_fn(learner.params)))
+    reset_key, update_key = keys
+    ts = ts.replace(buffer=replay.relabel(
+        ts.buffer, self.reward_fn(ts.pbrl.reward.params)))
 
     def reset_and_catch_up(ts):
       ts = ts.replace(sac=self.trainer.sac.reset_critic(ts.sac, reset_key))
@@ -376,54 +258,14 @@ class PbRLPhases:
             batch_reward=lambda batch: self.update_reward(ts, batch))
       return ts
 
-    ts = jax.lax.cond(first, reset_and_catch_up, lambda t: t, ts)
-    metrics = {f"pbrl/{k.split('/', 1)[1]}": v for k, v in metrics.items()
-               if jnp.ndim(v) == 0}
-    return ts, metrics
+    return jax.lax.cond(first, reset_and_catch_up, lambda t: t, ts)
 
-  def _seed_feedback(self, ts, key, first, active):
-    """One seed's session under the seed vmap; a seed whose labels are
-    spent (``active`` false) keeps its state, as a run of its own would."""
-    shapes = jax.eval_shape(self._feedback, ts, key, first)[1]
-    idle = {k: jnp.zeros(v.shape, v.dtype) for k, v in shapes.items()}
-    return jax.lax.cond(active, lambda t: self._feedback(t, key, first),
-                        lambda t: (t, idle), ts)
-
-  def labels_left(self, ts):
-    """Host booleans, one per seed: whether the seed has labels left."""
-    spent = jax.device_get(ts.pbrl.total_feedback)
-    spent = spent.reshape(self.trainer.num_seeds)
-    return spent < self.config.reward.max_feedback
-
-  def feedback_args(self, ts, step: int):
-    """The arguments of :attr:`feedback` for a session at ``step``, each
-    seed's key a function of (its seed, step); seeded runs also pass which
-    seeds still have labels."""
-    first = jnp.asarray(step == self.unsup_end)
-    keys = [jax.random.fold_in(jax.random.PRNGKey(s), step)
-            for s in self.trainer.seeds]
-    if self.trainer.num_seeds == 1:
-      return ts, keys[0], first
-    return ts, jnp.stack(keys), first, jnp.asarray(self.labels_left(ts))
-
-  def before_chunk(self, ts, step: int):
-    """Runs a feedback session when one is due at ``step``; returns the new
-    state and one dict of session metrics per seed (empty where none ran)."""
-    cfg = self.config
+  def check_feedback(self, ts) -> None:
+    """MRN: ``meta_update`` trusts its labels; check every seed's."""
+    if not self.algorithm.meta:
+      return
     num_seeds = self.trainer.num_seeds
-    none = [{} for _ in range(num_seeds)]
-    if step < self.unsup_end:
-      return ts, none
-    due = (step - self.unsup_end) % cfg.reward.num_interact == 0
-    active = self.labels_left(ts)
-    if not due or not active.any():
-      return ts, none
-    ts, metrics = self.feedback(*self.feedback_args(ts, step))
-    if self.algorithm.meta:  # meta_update trusts its labels; check them
-      counts = jax.device_get(ts.pbrl.prefs.count).reshape(num_seeds)
-      labels = jax.device_get(ts.pbrl.prefs.label).reshape(num_seeds, -1)
-      for count, seed_labels in zip(counts, labels):
-        meta.check_labels(seed_labels[:int(count)])
-    per_seed = train_lib.host_metrics(metrics, num_seeds)
-    return ts, [m if ran else {} for m, ran in zip(per_seed, active)]
-
+    counts = jax.device_get(ts.pbrl.prefs.count).reshape(num_seeds)
+    labels = jax.device_get(ts.pbrl.prefs.label).reshape(num_seeds, -1)
+    for count, seed_labels in zip(counts, labels):
+      meta.check_labels(seed_labels[:int(count)])

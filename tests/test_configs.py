@@ -10,7 +10,7 @@ from mrn_jax import config as config_lib
 from mrn_jax import envs
 
 CONFIG_DIR = pathlib.Path(__file__).parents[1] / "experiments" / "configs"
-VARIANTS = ("sac", "pebble", "mrn")
+VARIANTS = ("sac", "pebble", "surf", "rune", "mrn")  # ppo: tests/test_ppo.py
 
 
 def _load(variant, arg):
@@ -18,8 +18,8 @@ def _load(variant, arg):
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("arg", ["tiny", "probe", "demo", "walker_walk_cpu",
-                                 "quadruped_walk_cpu", *tasks.TASKS])
+@pytest.mark.parametrize("arg", ["tiny", "probe", "demo", *tasks.TASKS,
+                                 *(f"{t}_cpu" for t in tasks.TASKS)])
 def test_config_loads_and_validates(variant, arg):
   config = _load(variant, arg)
   assert config.algo == variant
@@ -58,17 +58,24 @@ def test_every_field_is_commented():
     ("batch_size", 10_000, "config.batch_size: 10000 is larger than the replay"),
     ("reward.max_feedback", 2, "config.reward.max_feedback: 2 is smaller"),
     ("reward.feed_type", 7, "config.reward.feed_type: unknown feed_type 7"),
+    ("reward.surf", True, None),  # valid: SURF's reward training on MRN
+    ("surf.crop_range", 6, "config.surf.crop_range: must be an int in"),
+    ("surf.threshold_u", 1.5, "config.surf.threshold_u: must be in"),
+    ("surf.mu", 0, "config.surf.mu: must be a positive integer"),
     ("reward.teacher", "sloppy", "config.reward.teacher: unknown teacher"),
     ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
     ("sac.matmul_dtype", "float16", "config.sac.matmul_dtype: unknown dtype"),
 ])
 def test_bad_values_name_the_field(field, value, match):
-  config = _load("mrn", "tiny")
+  config = _load("surf" if field.startswith("surf.") else "mrn", "tiny")
   section = config
   *parents, leaf = field.split(".")
   for p in parents:
     section = section[p]
   section[leaf] = value
+  if match is None:
+    config_lib.validate(config)
+    return
   with pytest.raises(config_lib.ConfigError, match=match):
     config_lib.validate(config)
 
@@ -90,3 +97,31 @@ def test_cpu_size_and_its_per_task_overrides():
   assert quadruped.num_eval_episodes == 20
   assert quadruped.num_train_steps == quadruped.replay_capacity == 300_000
   assert quadruped.sac.actor_lr == 1e-4 and quadruped.meta.num_meta_steps == 3000
+
+
+def test_surf_field_checks_apply_to_mrn_with_reward_surf():
+  config = _load("mrn", "tiny")
+  config.surf.crop_range = 6  # unused by plain MRN
+  config_lib.validate(config)
+  config.reward.surf = True
+  with pytest.raises(config_lib.ConfigError, match="config.surf.crop_range"):
+    config_lib.validate(config)
+  config = _load("rune", "tiny")
+  config.rune.decay = 1.0
+  with pytest.raises(config_lib.ConfigError, match="config.rune.decay"):
+    config_lib.validate(config)
+
+
+def test_algorithm_table_rows():
+  rows = {name: config_lib.algorithm(_load(name, "tiny"))
+          for name in ("sac", "pebble", "surf", "rune", "mrn")}
+  assert not rows["sac"].learns_reward and rows["pebble"].learns_reward
+  assert rows["surf"].surf and not rows["surf"].meta
+  assert rows["rune"].rune and rows["mrn"].meta
+  config = _load("mrn", "tiny")
+  config.reward.surf = True
+  assert config_lib.algorithm(config).surf and config_lib.algorithm(config).meta
+  surf = _load("surf", "walker_walk")
+  assert (surf.surf.inv_label_ratio, surf.surf.reward_update) == (100, 1000)
+  hammer = _load("surf", "hammer")
+  assert (hammer.surf.inv_label_ratio, hammer.surf.reward_update) == (10, 20)

@@ -25,7 +25,8 @@ def validate_ppo(config) -> None:
   (``log_frequency``) is whole iterations of ``num_envs × unroll_length``
   steps, and a minibatch fits in a rollout (an epoch drops the remainder of
   a rollout that is not whole minibatches: a different random remainder
-  each epoch).
+  each epoch). For PrefPPO also its own fields (the PbRL ones are checked
+  by ``mrn_jax.config._validate_pbrl``).
   """
   check, positive_int = config_lib._check, config_lib._positive_int
   check("ppo" in config, "ppo", "missing: a PPO config needs a ppo section "
@@ -66,3 +67,17 @@ def validate_ppo(config) -> None:
   check(p.activation in networks.ACTIVATIONS, "ppo.activation",
         f"unknown activation {p.activation!r}; valid: "
         f"{', '.join(networks.ACTIVATIONS)}")
+  if config_lib.algorithm(config).learns_reward:
+    _validate_prefppo(config)
+
+
+def _validate_prefppo(config) -> None:
+  """PrefPPO's fields beyond the PbRL ones (``config._validate_pbrl``)."""
+  check = config_lib._check
+  check(config.num_seed_steps == 0, "num_seed_steps",
+        f"must be 0 for PrefPPO (PPO has no random-action phase; its "
+        f"unsupervised phase starts at step 0), got {config.num_seed_steps!r}")
+  check("unsup_num_epochs" in config.ppo, "ppo.unsup_num_epochs",
+        "missing: PrefPPO's epochs per rollout in the unsupervised phase "
+        "(experiments/configs/prefppo.py)")
+  config_lib._positive_int(config, "ppo.unsup_num_epochs")

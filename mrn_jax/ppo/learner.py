@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import optax
 
 from mrn_jax.ppo import losses, networks
+from mrn_jax.rl import orthogonal
 
 ADAM_EPS = 1e-5  # SB3's Adam epsilon for PPO
 
@@ -117,7 +118,22 @@ class PPO:
         "training/clip_fraction": losses.clip_fraction(new, batch.log_prob,
                                                        clip)}
 
-  def update(self, params, opt_state, batch: Batch, key, clip):
+  def reset_value_head(self, params, key):
+    """``params`` with a fresh output layer of the value network
+    (orthogonal, gain ``VALUE_GAIN``, zero bias); the hidden layers and the
+    Adam state are kept. B-Pref's PrefPPO does this after its first reward
+    update (SB3 ``reset_value`` re-initialises ``value_net``, the value
+    head)."""
+    layers = params["value"]["params"]["MLP_0"]
+    head = f"Dense_{len(self.config.hidden_sizes)}"
+    shape = layers[head]["kernel"].shape
+    fresh = {"kernel": orthogonal.orthogonal(networks.VALUE_GAIN)(key, shape),
+             "bias": jnp.zeros_like(layers[head]["bias"])}
+    value = {"params": {"MLP_0": {**layers, head: fresh}}}
+    return {**params, "value": value}
+
+  def update(self, params, opt_state, batch: Batch, key, clip,
+             num_epochs=None):
     """``num_epochs`` epochs of Adam steps on shuffled minibatches.
 
     Each epoch reshuffles the N transitions and takes ⌊N / minibatch⌋
@@ -129,6 +145,10 @@ class PPO:
       batch: the rollout's N transitions.
       key: PRNG key of the shuffles.
       clip: the surrogate's ε (may be traced: a schedule).
+      num_epochs: epochs to run (traced, at most the config's
+        ``num_epochs``; the later epochs' ``lax.cond`` skips them); None:
+        the config's ``num_epochs``. PrefPPO runs more in its unsupervised
+        phase (B-Pref's ``unsuper_n_epochs``).
 
     Returns:
       ``(params, opt_state, metrics)``, metrics averaged over all steps.
@@ -153,6 +173,21 @@ class PPO:
                                      + x.shape[1:]), batch)
       return jax.lax.scan(step, carry, shuffled)
 
+    keys = jax.random.split(key, cfg.num_epochs)
+    if num_epochs is None:
+      (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
+                                                  keys)
+      return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+    def maybe_epoch(carry, xs):
+      epoch_key, index = xs
+      shapes = jax.eval_shape(epoch, carry, epoch_key)[1]
+      skip = lambda c, k: (c, jax.tree.map(
+          lambda s: jnp.zeros(s.shape, s.dtype), shapes))
+      return jax.lax.cond(index < num_epochs, epoch, skip, carry, epoch_key)
+
     (params, opt_state), metrics = jax.lax.scan(
-        epoch, (params, opt_state), jax.random.split(key, cfg.num_epochs))
-    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+        maybe_epoch, (params, opt_state), (keys, jnp.arange(cfg.num_epochs)))
+    ran = jnp.maximum(jnp.minimum(num_epochs, cfg.num_epochs), 1)
+    return params, opt_state, jax.tree.map(
+        lambda x: x.sum() / (ran * num_minibatches), metrics)

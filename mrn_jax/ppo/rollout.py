@@ -8,6 +8,8 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mrn_jax import reward
+
 
 class Transition(NamedTuple):
   """One vectorised env step of a rollout (raw observations).
@@ -38,11 +40,22 @@ def true_reward(ts, obs, action, next_state):
   return next_state.reward
 
 
+def learned_reward(ts, obs, action, next_state):
+  """PrefPPO's reward: the reward ensemble's mean r̂ψ(s, a) (REFERENCE §1)
+  of the raw observation and the executed (clipped) action, as B-Pref's
+  ``r_hat_batch`` on each step's (obs, clipped action). In the unsupervised
+  phase :class:`mrn_jax.ppo.prefppo.PrefPPOPhases` replaces it with the
+  state-entropy reward."""
+  del next_state
+  return reward.mean_reward(ts.pbrl.reward.params, obs, action)
+
+
 # The one place the learned-from reward is chosen: algo ->
 # reward_fn(ts, obs, action, next_state) -> (num_envs,) rewards, with ``ts``
 # the PPOState before the step (PrefPPO reads its reward model in ts.pbrl),
 # ``obs`` raw, ``action`` the clipped action the env executed.
-REWARD_FNS: dict[str, Callable] = {"ppo": true_reward}
+REWARD_FNS: dict[str, Callable] = {"ppo": true_reward,
+                                   "prefppo": learned_reward}
 
 
 def record_episodes(episode_return, recent_returns, num_episodes, reward,

@@ -12,9 +12,13 @@ values, update), so the behaviour log-probabilities stay exact.
 
 The reward PPO learns from is ``reward_fn(ts, obs, action, next_state)``,
 chosen once, in :data:`REWARD_FNS` (or passed in): the env's true reward for
-``ppo``; PrefPPO plugs in its learned reward. Episode bookkeeping always uses
-the true reward. With ``num_seeds`` > 1 the chunk and the evaluation are
-vmapped over a leading seed axis (:mod:`mrn_jax.seeds`).
+``ppo``, the learned reward for ``prefppo``, whose preference learning
+(episode store, state-entropy phase, feedback sessions between chunks) is
+``self.pbrl``, :class:`mrn_jax.ppo.prefppo.PrefPPOPhases`, for the rows of
+``mrn_jax.config.ALGORITHMS`` that learn their reward. Episode bookkeeping
+always uses the true reward. With ``num_seeds`` > 1 the chunk, the
+evaluation and the feedback sessions are vmapped over a leading seed axis
+(:mod:`mrn_jax.seeds`).
 """
 
 from __future__ import annotations
@@ -27,11 +31,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mrn_jax import devices as devices_lib, envs, evaluation
+from mrn_jax import config as config_lib, devices as devices_lib, envs
+from mrn_jax import evaluation
 from mrn_jax import seeds as seeds_lib
 from mrn_jax import train as train_lib
 from mrn_jax.ppo import config as ppo_config, learner as learner_lib
-from mrn_jax.ppo import losses, networks
+from mrn_jax.ppo import losses, networks, prefppo
 from mrn_jax.ppo import rollout as rollout_lib
 from mrn_jax.ppo.rollout import REWARD_FNS, Transition
 
@@ -88,17 +93,26 @@ class PPOTrainer:
     overrides = dict(config.env_overrides)
     self.episode_length = int(
         envs.task_config(config.task, **overrides).episode_length)
-    self.env = envs.make(config.task, num_envs=config.num_envs, **overrides)
+    seeded = int(config.get("num_seeds", 1)) > 1
+    self.env = envs.make(  # the seeds share the auto-reset's cond
+        config.task, num_envs=config.num_envs,
+        reset_shared_axes=(seeds_lib.SEED_AXIS,) if seeded else (),
+        **overrides)
     self.eval_env = envs.make(config.task, num_envs=config.num_eval_episodes,
                               auto_reset=False, **overrides)
     p = config.ppo
     self.obs_size = int(np.prod(self.env.observation_size))
+    self.action_size = int(self.env.action_size)
+    learns_reward = config_lib.algorithm(config).learns_reward
     self.learner = learner_lib.PPO(learner_lib.PPOConfig(
-        obs_size=self.obs_size, action_size=int(self.env.action_size),
+        obs_size=self.obs_size, action_size=self.action_size,
         hidden_sizes=(p.hidden_dim,) * p.hidden_depth,
         activation=p.activation, init_log_std=p.init_log_std, lr=p.lr,
         max_grad_norm=p.max_grad_norm, value_coef=p.value_coef,
-        entropy_coef=p.entropy_coef, num_epochs=p.num_epochs,
+        entropy_coef=p.entropy_coef,
+        # PrefPPO: the most epochs of either phase (PrefPPOPhases.num_epochs)
+        num_epochs=(max(p.num_epochs, p.unsup_num_epochs) if learns_reward
+                    else p.num_epochs),
         minibatch_size=p.minibatch_size,
         normalize_advantages=p.normalize_advantages))
     # Jitted once here: a fresh jax.jit per state would recompile each time.
@@ -118,7 +132,7 @@ class PPOTrainer:
         self.num_seeds, config.num_envs,
         devices_lib.local_devices(config.get("num_devices", 0)))
     self.train_chunk = jax.jit(self.placement.wrap(chunk), donate_argnums=0)
-    self.pbrl = None
+    self.pbrl = prefppo.PrefPPOPhases(self) if learns_reward else None
 
   # -- state ---------------------------------------------------------------
   def init_run_state(self) -> PPOState:
@@ -129,7 +143,8 @@ class PPOTrainer:
     return self.placement.put(ts)
 
   def init_state(self, key) -> PPOState:
-    params_key, env_key, key = jax.random.split(key, 3)
+    params_key, env_key, key, *pbrl_key = jax.random.split(
+        key, 3 if self.pbrl is None else 4)
     params, opt_state = self._init_learner(params_key)
     ts = PPOState(
         params=params, opt_state=opt_state,
@@ -138,7 +153,8 @@ class PPOTrainer:
         env_steps=jnp.zeros((), jnp.int32),
         episode_return=jnp.zeros((self.config.num_envs,)),
         recent_returns=jnp.zeros((train_lib.NUM_RECENT_RETURNS,)),
-        num_episodes=jnp.zeros((), jnp.int32))
+        num_episodes=jnp.zeros((), jnp.int32),
+        pbrl=None if self.pbrl is None else self.pbrl.init(pbrl_key[0]))
     # Distinct, strongly typed buffers, so the chunk can donate the state
     # and its output matches its input without a recompile.
     return jax.tree.map(lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts)
@@ -165,9 +181,13 @@ class PPOTrainer:
     episode_return, recent, num_episodes = rollout_lib.record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
+    pbrl = ts.pbrl
+    if self.pbrl is not None:  # queries are drawn from these episodes
+      pbrl = self.pbrl.record_step(pbrl, obs, env_action, env_state.reward,
+                                   env_state.done)
     ts = ts.replace(env_state=env_state, episode_return=episode_return,
                     recent_returns=recent, num_episodes=num_episodes,
-                    env_steps=ts.env_steps + self.config.num_envs)
+                    env_steps=ts.env_steps + self.config.num_envs, pbrl=pbrl)
     return ts, step
 
   def _clip(self, env_steps):
@@ -180,11 +200,20 @@ class PPOTrainer:
     return p.clip * jnp.clip(remaining, 0.0, 1.0).astype(jnp.float32)
 
   def _iteration(self, ts: PPOState, _):
+    """One rollout and its update; returns the metrics and which of them
+    this iteration produced (``present``, for PrefPPO's phase metrics)."""
     p = self.config.ppo
+    start = ts.env_steps
     key, update_key = jax.random.split(ts.key)
     step_keys = jax.random.split(key, p.unroll_length + 1)
     ts, rollout = jax.lax.scan(self._env_step, ts.replace(key=step_keys[0]),
                                step_keys[1:])
+    phase_metrics, present, num_epochs = {}, {}, None
+    if self.pbrl is not None:  # the unsupervised phase's reward and epochs
+      rewards, ts, phase_metrics, present = self.pbrl.rollout_rewards(
+          ts, rollout.obs, rollout.reward, start)
+      rollout = rollout._replace(reward=rewards)
+      num_epochs = self.pbrl.num_epochs(start)
     stats, params = ts.obs_stats, ts.params
     value = lambda obs: self.learner.value(params["value"],
                                            self._normalize(stats, obs))
@@ -200,7 +229,7 @@ class PPOTrainer:
         advantage=flat(advantages), target=flat(targets))
     clip = self._clip(ts.env_steps)
     params, opt_state, metrics = self.learner.update(
-        params, ts.opt_state, batch, update_key, clip)
+        params, ts.opt_state, batch, update_key, clip, num_epochs)
     if p.normalize_observations:
       stats = networks.update_stats(stats, rollout.obs)
     metrics.update({
@@ -209,19 +238,27 @@ class PPOTrainer:
                                                                  targets),
         "training/reward_mean": rollout.reward.mean(),
         "training/action_std": jnp.exp(params["policy"]["params"]["log_std"]
-                                       ).mean()})
+                                       ).mean(), **phase_metrics})
     return ts.replace(params=params, opt_state=opt_state,
-                      obs_stats=stats), metrics
+                      obs_stats=stats), (metrics, present)
 
   def _chunk(self, ts: PPOState):
-    ts, metrics = jax.lax.scan(self._iteration, ts, None,
-                               length=self.iterations_per_chunk)
-    metrics = jax.tree.map(jnp.mean, metrics)
+    ts, (metrics, present) = jax.lax.scan(self._iteration, ts, None,
+                                          length=self.iterations_per_chunk)
+    # Metrics in ``present`` count only the iterations that produced them.
+    metrics = {**jax.tree.map(jnp.mean, metrics),
+               **train_lib.present_mean(
+                   {k: metrics[k] for k in present}, present)}
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
+    if self.pbrl is not None:
+      metrics.update(self.pbrl.chunk_metrics(ts))
     # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
     metrics["health/policy_param_norm"] = optax.tree.norm(ts.params["policy"])
     metrics["health/value_param_norm"] = optax.tree.norm(ts.params["value"])
-    metrics[train_lib.PRESENT_KEY] = {}  # every metric is in every chunk
+    if self.pbrl is not None:
+      metrics["health/reward_param_norm"] = optax.tree.norm(
+          ts.pbrl.reward.params)
+    metrics[train_lib.PRESENT_KEY] = {k: p.sum() for k, p in present.items()}
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------

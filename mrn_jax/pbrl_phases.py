@@ -1,0 +1,233 @@
+"""Reward learning from preferences, for any RL learner (SAC or PPO).
+
+The learner-agnostic half of the PbRL trainers: the preference learner's
+state (:class:`PbRLState`), recording episodes for queries, the feedback
+session with its label budget, counters and accuracy, one session per seed
+under the seed vmap, and the schedule of sessions (REFERENCE.md §1: the
+first, uniform, session at ``num_seed_steps + num_unsup_steps``, then one
+every ``num_interact`` env steps while labels remain), run between chunks.
+
+What a session means for the RL learner is :meth:`RewardPhases.after_session`,
+the one hook a learner fills in: SAC relabels its replay buffer and, at the
+first session, resets its critic and runs ``reset_update`` catch-up updates
+(:mod:`mrn_jax.pbrl_trainer`); PPO resets its value head at the first
+session (:mod:`mrn_jax.ppo.prefppo`).
+
+A trainer using this provides ``config``, ``obs_size``, ``action_size``,
+``episode_length``, ``num_seeds``, ``seeds`` and ``placement``, and a state
+with a ``pbrl`` field.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import flax
+import jax
+import jax.numpy as jnp
+
+from mrn_jax import config as config_lib, pebble, reward
+from mrn_jax import seeds as seeds_lib, train as train_lib
+
+
+@flax.struct.dataclass
+class PbRLState:
+  """The preference learner's part of the train state.
+
+  Attributes:
+    reward: the reward ensemble and its Adam state.
+    prefs: the preference dataset.
+    episodes: the last episodes, queries are drawn from them.
+    entropy_stats: running std of the k-NN distance (PEBBLE).
+    total_feedback: labels spent so far.
+    num_sessions: feedback sessions so far.
+    accuracy: the reward model's training accuracy after the last session.
+    unlabelled: SURF's unlabelled pairs (a dataset whose labels are unused);
+      None without SURF.
+    visited: the states PEBBLE's k-NN entropy is measured against, for a
+      learner without a replay buffer (PrefPPO,
+      :class:`mrn_jax.ppo.prefppo.VisitedStates`); None for SAC, whose
+      replay buffer holds them.
+  """
+
+  reward: reward.RewardLearnerState
+  prefs: reward.PreferenceDataset
+  episodes: reward.EpisodeStore
+  entropy_stats: pebble.RunningMeanStd
+  total_feedback: jax.Array
+  num_sessions: jax.Array
+  accuracy: jax.Array
+  unlabelled: Any = None
+  visited: Any = None
+
+
+class RewardPhases:
+  """Reward learning over a trainer, for the config's row of
+  ``mrn_jax.config.ALGORITHMS``; subclasses say what a session does to the
+  RL learner (:meth:`after_session`)."""
+
+  def __init__(self, trainer):
+    self.trainer = trainer
+    self.config = config = trainer.config
+    r = config.reward
+    self.algorithm = config_lib.algorithm(config)
+    self.optimizer = reward.make_reward_optimizer(r.lr)
+    self.teacher = reward.make_teacher(r.teacher)
+    # Extra steps stored on each side of a segment (SURF's window).
+    self.window = config.surf.window if self.algorithm.surf else 0
+    if self.algorithm.surf:
+      s = config.surf
+      self.session = reward.make_surf_feedback_session(
+          self.teacher, reward.make_surf_trainer(
+              self.optimizer, batch_size=r.batch_size, mu=s.mu,
+              threshold_u=s.threshold_u, lambda_u=s.lambda_u,
+              window=s.window, crop_range=s.crop_range),
+          feed_type=r.feed_type, num_queries=r.reward_batch,
+          inv_label_ratio=s.inv_label_ratio, reward_update=s.reward_update,
+          segment_length=r.segment_length, window=s.window,
+          large_batch=r.large_batch, batch_size=r.batch_size)
+    else:
+      self.session = reward.make_feedback_session(
+          self.teacher, reward.make_reward_trainer(
+              self.optimizer, max_epochs=r.reward_update,
+              batch_size=r.batch_size),
+          feed_type=r.feed_type, num_queries=r.reward_batch,
+          segment_length=r.segment_length, large_batch=r.large_batch)
+    self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
+    feedback = self._feedback
+    if trainer.num_seeds > 1:
+      feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
+    self.feedback = jax.jit(trainer.placement.wrap(feedback),
+                            donate_argnums=0)
+
+  def unlabelled_capacity(self) -> int:
+    """SURF's unlabelled ring: ``surf.unlabelled_capacity``, or ten
+    sessions' worth (at most the whole budget's)."""
+    cfg = self.config
+    r, s = cfg.reward, cfg.surf
+    sessions = min(10, -(-r.max_feedback // r.reward_batch))
+    return s.unlabelled_capacity or sessions * r.reward_batch * s.inv_label_ratio
+
+  def init(self, key) -> PbRLState:
+    t, r = self.trainer, self.config.reward
+    stored = r.segment_length + 2 * self.window
+    unlabelled = None
+    if self.algorithm.surf:
+      unlabelled = reward.init_preferences(self.unlabelled_capacity(), stored,
+                                           t.obs_size, t.action_size)
+    return PbRLState(
+        reward=reward.init_reward_learner(
+            key, t.obs_size, t.action_size, n_members=r.ensemble_size,
+            hidden_size=r.hidden_dim, depth=r.hidden_depth,
+            optimizer=self.optimizer),
+        prefs=reward.init_preferences(
+            r.dataset_capacity or r.max_feedback, stored, t.obs_size,
+            t.action_size),
+        episodes=reward.init_episode_store(
+            self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
+            max_episodes=r.num_episodes),
+        entropy_stats=pebble.init_running_stats(),
+        total_feedback=jnp.zeros((), jnp.int32),
+        num_sessions=jnp.zeros((), jnp.int32),
+        accuracy=jnp.zeros(()),
+        unlabelled=unlabelled)
+
+  # -- inside the scan -----------------------------------------------------
+  def reward_fn(self, params):
+    return lambda obs, action: reward.mean_reward(params, obs, action)
+
+  def record_step(self, pbrl: PbRLState, obs, action, true_reward, done):
+    """Records one env step into the episode store (the teacher reads the
+    true reward; queries are drawn from the last ``num_episodes``)."""
+    del done  # fixed-length episodes: the store counts steps itself
+    return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
+                                                 true_reward))
+
+  def chunk_metrics(self, ts) -> dict:
+    return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
+            "pbrl/labelled_pairs": ts.pbrl.prefs.count.astype(jnp.float32),
+            "pbrl/reward_accuracy": ts.pbrl.accuracy,
+            "pbrl/num_sessions": ts.pbrl.num_sessions.astype(jnp.float32)}
+
+  # -- between chunks (Python-driven) --------------------------------------
+  def after_session(self, ts, first, keys):
+    """What a session does to the RL learner, after ψ changed: a pure
+    function of the state with the new ``ts.pbrl``. ``first`` (traced) is
+    whether it was the run's first session; ``keys`` two PRNG keys for it.
+    The default: nothing (the learner reads r̂ from ``ts.pbrl``)."""
+    del first, keys
+    return ts
+
+  def check_feedback(self, ts) -> None:
+    """Host-side checks of a session's outcome (none by default)."""
+    del ts
+
+  def _feedback(self, ts, key, first):
+    """One feedback session, then :meth:`after_session`.
+
+    ``first`` is traced, so the first and later sessions share one program.
+    """
+    cfg = self.config
+    session_key, *learner_keys = jax.random.split(key, 3)
+    pbrl = ts.pbrl
+    budget_left = cfg.reward.max_feedback - pbrl.total_feedback
+    if self.algorithm.surf:
+      learner, prefs, unlabelled, metrics = self.session(
+          pbrl.reward, pbrl.prefs, pbrl.unlabelled, pbrl.episodes,
+          session_key, first, budget_left)
+      pbrl = pbrl.replace(unlabelled=unlabelled)
+    else:
+      learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
+                                             pbrl.episodes, session_key,
+                                             first, budget_left)
+    labelled = metrics["reward/labelled"].astype(jnp.int32)
+    pbrl = pbrl.replace(reward=learner, prefs=prefs,
+                        total_feedback=pbrl.total_feedback + labelled,
+                        num_sessions=pbrl.num_sessions + 1,
+                        accuracy=metrics["reward/accuracy"])
+    ts = self.after_session(ts.replace(pbrl=pbrl), first, learner_keys)
+    metrics = {f"pbrl/{k.split('/', 1)[1]}": v for k, v in metrics.items()
+               if jnp.ndim(v) == 0}
+    return ts, metrics
+
+  def _seed_feedback(self, ts, key, first, active):
+    """One seed's session under the seed vmap; a seed whose labels are
+    spent (``active`` false) keeps its state, as a run of its own would."""
+    shapes = jax.eval_shape(self._feedback, ts, key, first)[1]
+    idle = {k: jnp.zeros(v.shape, v.dtype) for k, v in shapes.items()}
+    return jax.lax.cond(active, lambda t: self._feedback(t, key, first),
+                        lambda t: (t, idle), ts)
+
+  def labels_left(self, ts):
+    """Host booleans, one per seed: whether the seed has labels left."""
+    spent = jax.device_get(ts.pbrl.total_feedback)
+    spent = spent.reshape(self.trainer.num_seeds)
+    return spent < self.config.reward.max_feedback
+
+  def feedback_args(self, ts, step: int):
+    """The arguments of :attr:`feedback` for a session at ``step``, each
+    seed's key a function of (its seed, step); seeded runs also pass which
+    seeds still have labels."""
+    first = jnp.asarray(step == self.unsup_end)
+    keys = [jax.random.fold_in(jax.random.PRNGKey(s), step)
+            for s in self.trainer.seeds]
+    if self.trainer.num_seeds == 1:
+      return ts, keys[0], first
+    return ts, jnp.stack(keys), first, jnp.asarray(self.labels_left(ts))
+
+  def before_chunk(self, ts, step: int):
+    """Runs a feedback session when one is due at ``step``; returns the new
+    state and one dict of session metrics per seed (empty where none ran)."""
+    cfg = self.config
+    num_seeds = self.trainer.num_seeds
+    none = [{} for _ in range(num_seeds)]
+    if step < self.unsup_end:
+      return ts, none
+    due = (step - self.unsup_end) % cfg.reward.num_interact == 0
+    active = self.labels_left(ts)
+    if not due or not active.any():
+      return ts, none
+    ts, metrics = self.feedback(*self.feedback_args(ts, step))
+    self.check_feedback(ts)
+    per_seed = train_lib.host_metrics(metrics, num_seeds)
+    return ts, [m if ran else {} for m, ran in zip(per_seed, active)]
