@@ -1,6 +1,11 @@
-"""End-to-end training steps/s of SAC, PEBBLE and MRN, and compile times.
+"""End-to-end training steps/s of every method, and compile times.
 
-Used by ``benchmarks/run.py --only train``. For each network size (256×2 with
+Used by ``benchmarks/run.py --only train`` (SAC, PEBBLE, MRN); every method
+(SAC, PEBBLE, SURF, RUNE, MRN, PPO, PrefPPO where its config exists) in one
+run: ``python benchmarks/train_speed.py --algos all [--sizes 256x2]``.
+PPO and PrefPPO run their own walker_walk configs (``ppo.py:walker_walk``,
+B-Pref's 32 envs × 500 steps per rollout, 3×256 networks), timed per
+rollout chunk, a PrefPPO session added per ``num_interact`` steps. For each network size (256×2 with
 batch 256, and the paper's 1024×2 with batch 1024) on walker_walk, with the
 paper's N = 1000 steps between bilevel steps and a 1M-transition buffer:
 
@@ -31,7 +36,9 @@ import jax
 import jax.numpy as jnp
 
 STORED = 100_000  # transitions in the buffer while timing (relabel cost)
-ALGOS = ("sac", "pebble", "mrn")
+ALGOS = ("sac", "pebble", "mrn")  # benchmarks/run.py's train benchmark
+ALL_ALGOS = ("sac", "pebble", "surf", "rune", "mrn")  # off-policy, by size
+ON_POLICY = ("ppo", "prefppo")  # their own configs, once
 # name: (hidden_dim, batch_size, log_frequency L, num_seed_steps,
 # num_unsup_steps). The 1024×2 update is ~20× dearer, so its chunks are
 # shorter; seed steps (no updates) fill the first episode cheaply.
@@ -41,8 +48,8 @@ SIZES = {"256x2": (256, 256, 1000, 500, 500),
 
 def make_config(algo: str, size: str):
   """The walker_walk config of ``algo`` at ``size`` (see :data:`SIZES`)."""
-  from experiments.configs import mrn, pebble, sac
-  module = {"sac": sac, "pebble": pebble, "mrn": mrn}[algo]
+  import importlib
+  module = importlib.import_module(f"experiments.configs.{algo}")
   hidden, batch, chunk, seed_steps, unsup_steps = SIZES[size]
   c = module.get_config("walker_walk")
   c.sac.hidden_dim, c.sac.hidden_depth, c.batch_size = hidden, 2, batch
@@ -150,21 +157,122 @@ class _Run:
     return n / seconds
 
 
-def bench_train(results: dict, rounds: int, sizes=tuple(SIZES)):
-  """Fills ``results`` with steps/s, ratios to SAC and compile times."""
+class _OnPolicyRun:
+  """PPO or PrefPPO on ``<algo>.py:walker_walk``: rollout chunks (and
+  sessions) timed like :class:`_Run`'s."""
+
+  def __init__(self, algo: str, results: dict):
+    import importlib
+    from mrn_jax.ppo.trainer import PPOTrainer
+    self.name = f"{algo}/walker_walk_paper"
+    self.config = config = importlib.import_module(
+        f"experiments.configs.{algo}").get_config("walker_walk")
+    config.progress_bar = False
+    self.trainer = trainer = PPOTrainer(config)
+    self.times = {"plain": [], "session": []}
+    self.ts = ts = trainer.init_run_state()
+    start = time.perf_counter()
+    self.chunk = trainer.train_chunk.lower(ts).compile()
+    results[f"compile_s/chunk/{self.name}"] = time.perf_counter() - start
+    line = f"chunk {results[f'compile_s/chunk/{self.name}']:.1f} s"
+    self.feedback = None
+    if trainer.pbrl is not None:
+      args = trainer.pbrl.feedback_args(ts, 0)
+      start = time.perf_counter()
+      self.feedback = trainer.pbrl.feedback.lower(*args).compile()
+      results[f"compile_s/feedback/{self.name}"] = (time.perf_counter() -
+                                                    start)
+      line += f", feedback {results[f'compile_s/feedback/{self.name}']:.1f} s"
+    print(f"  train {self.name:24s}: compiled: {line}", flush=True)
+    self.ts, _ = jax.block_until_ready(self.chunk(ts))
+
+  def time_round(self, round_index: int):
+    start = time.perf_counter()
+    self.ts, metrics = jax.block_until_ready(self.chunk(self.ts))
+    self.times["plain"].append(time.perf_counter() - start)
+    if self.feedback is not None:
+      args = self.trainer.pbrl.feedback_args(self.ts, round_index)
+      start = time.perf_counter()
+      self.ts, metrics = jax.block_until_ready(self.feedback(*args))
+      self.times["session"].append(time.perf_counter() - start)
+
+  def steps_per_s(self, results: dict) -> float:
+    cfg = self.config
+    seconds = statistics.median(self.times["plain"])
+    results[f"chunk_s/plain/{self.name}"] = seconds
+    if self.times["session"]:
+      session = statistics.median(self.times["session"])
+      results[f"feedback_session_s/{self.name}"] = session
+      seconds += session * cfg.log_frequency / cfg.reward.num_interact
+    return cfg.log_frequency / seconds
+
+
+def _report(runs, results):
+  for run in runs:
+    sps = run.steps_per_s(results)
+    results[f"train_steps_per_s/{run.name}"] = sps
+    chunks = {k: len(v) for k, v in run.times.items() if v}
+    print(f"  train {run.name:24s}: {sps:8.2f} steps/s (median of "
+          f"{chunks})", flush=True)
+
+
+def bench_train(results: dict, rounds: int, sizes=tuple(SIZES),
+                algos=ALGOS):
+  """Fills ``results`` with steps/s, ratios to SAC and compile times; the
+  on-policy ``algos`` run once, at their own config."""
+  off_policy = [a for a in algos if a not in ON_POLICY]
   for size in sizes:
-    runs = [_Run(algo, size, results) for algo in ALGOS]
+    runs = [_Run(algo, size, results) for algo in off_policy]
     for r in range(rounds):
       for run in runs:
         run.time_round(r)
-    for run in runs:
-      sps = run.steps_per_s(results)
-      results[f"train_steps_per_s/{run.name}"] = sps
-      chunks = {k: len(v) for k, v in run.times.items() if v}
-      print(f"  train {run.name:24s}: {sps:8.2f} steps/s (median of "
-            f"{chunks})", flush=True)
+    _report(runs, results)
+    if "sac" not in off_policy:
+      continue
     base = results[f"train_steps_per_s/sac/walker_walk_{size}"]
-    for algo in ("pebble", "mrn"):
+    for algo in off_policy[1:]:
       ratio = results[f"train_steps_per_s/{algo}/walker_walk_{size}"] / base
       results[f"train_speed_vs_sac/{algo}/{size}"] = ratio
       print(f"  train {algo:6s} / sac at {size}: {ratio:.3f}", flush=True)
+  runs = [_OnPolicyRun(algo, results) for algo in algos if algo in ON_POLICY]
+  for r in range(rounds):
+    for run in runs:
+      run.time_round(r)
+  _report(runs, results)
+
+
+def main(argv=None):
+  import argparse
+  import os
+  import sys
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("--algos", default="all",
+                      help="comma-separated, or 'all' (every method whose "
+                      "config exists)")
+  parser.add_argument("--sizes", default=",".join(SIZES))
+  parser.add_argument("--rounds", type=int, default=5)
+  parser.add_argument("--out", default="", help="write the JSON here")
+  args = parser.parse_args(argv)
+  here = os.path.dirname(os.path.abspath(__file__))
+  configs = os.path.join(os.path.dirname(here), "experiments", "configs")
+  algos = (ALL_ALGOS + ON_POLICY if args.algos == "all"
+           else tuple(args.algos.split(",")))
+  missing = [a for a in algos
+             if not os.path.exists(os.path.join(configs, f"{a}.py"))]
+  if args.algos != "all" and missing:
+    parser.error(f"no config for {', '.join(missing)}")
+  algos = tuple(a for a in algos if a not in missing)
+  sizes = tuple(args.sizes.split(","))
+  unknown = [s for s in sizes if s not in SIZES]
+  if unknown:
+    parser.error(f"unknown sizes {unknown}; valid: {', '.join(SIZES)}")
+  results = {}
+  bench_train(results, args.rounds, sizes, algos)
+  sys.path.insert(0, here)
+  import run  # benchmarks/run.py, beside this script
+  run.write_json(args.out, results)
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

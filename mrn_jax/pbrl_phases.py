@@ -100,6 +100,11 @@ class RewardPhases:
     self.feedback = jax.jit(trainer.placement.wrap(feedback),
                             donate_argnums=0)
 
+  @property
+  def is_mrn(self) -> bool:
+    """Whether the row runs MRN's bilevel step (only SAC's rows can)."""
+    return self.algorithm.meta
+
   def unlabelled_capacity(self) -> int:
     """SURF's unlabelled ring: ``surf.unlabelled_capacity``, or ten
     sessions' worth (at most the whole budget's)."""

@@ -73,10 +73,6 @@ class PbRLPhases(RewardPhases):
   does to SAC (:meth:`after_session`); the reward learning itself is
   :class:`mrn_jax.pbrl_phases.RewardPhases`."""
 
-  @property
-  def is_mrn(self) -> bool:
-    return self.algorithm.meta
-
   # -- inside the scan -----------------------------------------------------
   def update_reward(self, ts, batch):
     """The reward the SAC update sees on a batch of the buffer: its stored

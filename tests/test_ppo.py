@@ -15,7 +15,9 @@ import pytest
 from experiments.configs import ppo as ppo_configs
 from mrn_jax import config as config_lib
 from mrn_jax import envs, logger, train
-from mrn_jax.ppo import PPOTrainer, losses, networks, validate_ppo
+from mrn_jax.ppo import PPOTrainer, REWARD_FNS, losses, networks
+from mrn_jax.ppo import validate_ppo
+from mrn_jax.ppo.rollout import learned_reward
 
 
 def _host(tree):
@@ -169,8 +171,9 @@ def test_clip_schedule_and_reward_table():
   assert clip(0) == pytest.approx(0.4)
   assert clip(config.num_train_steps // 4) == pytest.approx(0.3)
   assert clip(config.num_train_steps) == 0.0
-  config.algo = "prefppo"  # no default reward yet: it must be passed in
-  with pytest.raises(ValueError, match="no reward for algo 'prefppo'"):
+  assert REWARD_FNS["prefppo"] is learned_reward
+  config.algo = "sac"  # no on-policy reward for it: it must be passed in
+  with pytest.raises(ValueError, match="no reward for algo 'sac'"):
     PPOTrainer(config)
 
 

@@ -70,21 +70,27 @@ def cpu(config, task: str):
   return config
 
 
+def _small(config, *, unsup_steps: int, segment_length: int,
+           max_feedback: int, num_interact: int):
+  """A test size's PbRL fields: the unsupervised phase, 32-unit reward
+  nets trained up to 5 epochs per session, sessions of 5 queries every
+  ``num_interact`` steps on the last 10 episodes."""
+  config.unsup.num_unsup_steps = unsup_steps
+  r = config.reward
+  r.hidden_dim, r.segment_length, r.reward_update = 32, segment_length, 5
+  r.max_feedback, r.reward_batch, r.num_interact = max_feedback, 5, num_interact
+  r.num_episodes = 10
+  return config
+
+
 def tiny(config):
   """``ppo.tiny`` (cheetah_run, 250-step episodes, 4 envs) with one
   1000-step unsupervised chunk and two sessions of 5 labels."""
   ppo.tiny(config)
   config.num_train_steps = 3000
   config.ppo.unsup_num_epochs = 4
-  config.unsup.num_unsup_steps = 1000
-  config.reward.hidden_dim = 32
-  config.reward.segment_length = 25
-  config.reward.max_feedback = 10
-  config.reward.reward_batch = 5
-  config.reward.num_interact = 1000
-  config.reward.reward_update = 5
-  config.reward.num_episodes = 10
-  return config
+  return _small(config, unsup_steps=1000, segment_length=25, max_feedback=10,
+                num_interact=1000)
 
 
 def probe(config):
@@ -93,29 +99,22 @@ def probe(config):
   labels at steps 800, 1200 and 1600 spend the 15-label budget; 2400
   steps."""
   ppo.probe(config)
-  config.log_frequency = 400
-  config.num_train_steps = 2400
-  config.eval_frequency = 1200
-  config.checkpoint_frequency = 1200
+  config.num_train_steps, config.log_frequency = 2400, 400
+  config.eval_frequency = config.checkpoint_frequency = 1200
   config.num_eval_episodes = 4
   config.ppo.unsup_num_epochs = 8
-  config.unsup.num_unsup_steps = 800
-  config.reward.hidden_dim = 32
-  config.reward.segment_length = 10
-  config.reward.max_feedback = 15
-  config.reward.reward_batch = 5
-  config.reward.num_interact = 400
-  config.reward.reward_update = 5
-  config.reward.num_episodes = 10
-  return config
+  return _small(config, unsup_steps=800, segment_length=10, max_feedback=15,
+                num_interact=400)
+
+
+# The sizes of the tests; any other argument is a task, or a task + "_cpu".
+SIZES = {"tiny": tiny, "probe": probe}
 
 
 def get_config(arg: str = "walker_walk"):
   config = add_prefppo_fields(ppo.add_ppo_fields(default.get_config()))
-  if arg == "tiny":
-    return tiny(config)
-  if arg == "probe":
-    return probe(config)
+  if arg in SIZES:
+    return SIZES[arg](config)
   if arg.endswith("_cpu"):
     return cpu(config, arg[:-len("_cpu")])
   return apply(config, arg)

@@ -1,4 +1,4 @@
-"""On-policy PPO (and, later, PrefPPO's learner) on MJX envs, in pure JAX.
+"""On-policy PPO and PrefPPO (B-Pref) on MJX envs, in pure JAX.
 
 Public API::
 
@@ -7,16 +7,20 @@ Public API::
 
 ``PPOTrainer(config)`` duck-types :class:`mrn_jax.train.Trainer`, so
 :func:`mrn_jax.train.train` can drive it; configs come from
-``experiments/configs/ppo.py``.
+``experiments/configs/ppo.py`` and ``experiments/configs/prefppo.py``
+(PrefPPO's phases: :class:`PrefPPOPhases`).
 """
 
 from mrn_jax.ppo import losses
 from mrn_jax.ppo.config import validate_ppo
 from mrn_jax.ppo.learner import PPO, Batch, PPOConfig
 from mrn_jax.ppo.networks import RunningStats
-from mrn_jax.ppo.rollout import REWARD_FNS, Transition, true_reward
+from mrn_jax.ppo.prefppo import PrefPPOPhases, VisitedStates
+from mrn_jax.ppo.rollout import REWARD_FNS, Transition, learned_reward
+from mrn_jax.ppo.rollout import true_reward
 from mrn_jax.ppo.trainer import PPOState, PPOTrainer
 
 __all__ = ["losses", "validate_ppo", "PPO", "Batch", "PPOConfig",
-           "RunningStats", "REWARD_FNS", "Transition", "PPOState", "PPOTrainer",
-           "true_reward"]
+           "RunningStats", "PrefPPOPhases", "VisitedStates", "REWARD_FNS",
+           "Transition", "learned_reward", "true_reward", "PPOState",
+           "PPOTrainer"]

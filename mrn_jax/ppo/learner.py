@@ -10,6 +10,7 @@ and value parameters after clipping the gradient's global norm.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -191,3 +192,11 @@ class PPO:
     ran = jnp.maximum(jnp.minimum(num_epochs, cfg.num_epochs), 1)
     return params, opt_state, jax.tree.map(
         lambda x: x.sum() / (ran * num_minibatches), metrics)
+
+
+@functools.lru_cache(maxsize=None)
+def jitted_init(config: PPOConfig):
+  """``jax.jit(PPO(config).init)``, one per distinct config, so trainers of
+  equal configs in one process (a relaunch, the tests) share its compile
+  (the orthogonal initializer's QR loops take seconds to compile)."""
+  return jax.jit(PPO(config).init)

@@ -12,7 +12,8 @@ PrefPPO adds, following B-Pref's ``OnPolicyRewardAlgorithm`` (REFERENCE.md
   unsup.num_unsup_steps``; PPO has no seed steps, so ``num_seed_steps`` is
   0) the rollout's reward is PEBBLE's state entropy: each step's raw
   observations are added to :class:`VisitedStates`, every state the phase
-  has visited (B-Pref's ``EntReplayBuffer`` of ``unsuper_step`` states),
+  has visited (B-Pref's ``EntReplayBuffer`` holds ``unsuper_step + 100``,
+  so it too keeps them all; not just the current rollout's),
   and each one's reward is its (k+1)-th nearest-neighbour distance among
   them (itself included, as stored), divided by the running std of those
   distances, updated step by step (:func:`mrn_jax.pebble.state_entropy_reward`);
@@ -26,9 +27,13 @@ PrefPPO adds, following B-Pref's ``OnPolicyRewardAlgorithm`` (REFERENCE.md
   re-initialised (B-Pref's ``policy.reset_value()``), nothing else: PPO
   has no buffer to relabel, its next rollout reads the new r̂.
 
-The rollout's phase depends on the step alone (the phase boundary is a
-multiple of ``log_frequency``, itself whole rollouts), so under the seed
-vmap its ``lax.cond`` stays a branch.
+The state-entropy rewards are computed after the rollout's env steps (no
+env step reads them), in a scan over its steps in B-Pref's order: add the
+step's states, measure, update the running std. The rollout's phase depends
+on the step alone (the phase boundary is a multiple of ``log_frequency``,
+itself whole rollouts), so under the seed vmap that ``lax.cond`` stays a
+branch; in the phase the rollout's per-step r̂ is computed and discarded
+(32k of B-Pref's 3–4M steps).
 
 Differences from B-Pref: the reward model reads raw observations (B-Pref's
 reads the ``VecNormalize``-d ones its policy sees, whose statistics drift);

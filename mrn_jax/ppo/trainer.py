@@ -116,7 +116,7 @@ class PPOTrainer:
         minibatch_size=p.minibatch_size,
         normalize_advantages=p.normalize_advantages))
     # Jitted once here: a fresh jax.jit per state would recompile each time.
-    self._init_learner = jax.jit(self.learner.init)
+    self._init_learner = learner_lib.jitted_init(self.learner.config)
     self._reset_envs = jax.jit(self.env.reset)
     self.steps_per_iteration = config.num_envs * p.unroll_length
     self.iterations_per_chunk = (config.log_frequency //
@@ -133,6 +133,8 @@ class PPOTrainer:
         devices_lib.local_devices(config.get("num_devices", 0)))
     self.train_chunk = jax.jit(self.placement.wrap(chunk), donate_argnums=0)
     self.pbrl = prefppo.PrefPPOPhases(self) if learns_reward else None
+    if self.pbrl is not None:  # one compile, not op by op
+      self._init_pbrl = jax.jit(self.pbrl.init)
 
   # -- state ---------------------------------------------------------------
   def init_run_state(self) -> PPOState:
@@ -154,7 +156,7 @@ class PPOTrainer:
         episode_return=jnp.zeros((self.config.num_envs,)),
         recent_returns=jnp.zeros((train_lib.NUM_RECENT_RETURNS,)),
         num_episodes=jnp.zeros((), jnp.int32),
-        pbrl=None if self.pbrl is None else self.pbrl.init(pbrl_key[0]))
+        pbrl=None if self.pbrl is None else self._init_pbrl(pbrl_key[0]))
     # Distinct, strongly typed buffers, so the chunk can donate the state
     # and its output matches its input without a recompile.
     return jax.tree.map(lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts)
