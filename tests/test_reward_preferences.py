@@ -55,3 +55,23 @@ def test_recent_first_steps_weights_padding_zero():
   assert float(recent.weight.sum()) == 2.0  # two stored pairs, three pads
   np.testing.assert_array_equal(np.sort(recent.obs0[recent.weight > 0, 0]),
                                 [0.0, 1.0])
+
+
+def test_first_steps_at_an_offset_read_surf_s_first_labelled_step():
+  # SURF stores `window` extra steps before the labelled ones: MRN's outer
+  # loss reads the step at that offset (here time t holds id + t).
+  data = reward.init_preferences(4, 4, 1, 1)
+  t = jnp.arange(4.0)[None, :, None]
+  ids = jnp.array([1.0, 2.0])[:, None, None]
+  data = reward.append_preferences(data, ids + t, ids + t, ids + 0.5 + t,
+                                   ids + t, jnp.array([0.0, 1.0]),
+                                   jnp.ones(2, bool))
+  index, valid = reward.recent_indices(data, 2)
+  plain = reward.first_steps(data, index, valid)
+  shifted = reward.first_steps(data, index, valid, offset=2)
+  np.testing.assert_array_equal(plain.obs0[:, 0], [1, 2])
+  np.testing.assert_array_equal(shifted.obs0[:, 0], [3, 4])
+  np.testing.assert_array_equal(shifted.obs1[:, 0], [3.5, 4.5])
+  np.testing.assert_array_equal(shifted.action1[:, 0], [3, 4])
+  recent = reward.recent_first_steps(data, 2, offset=2)
+  np.testing.assert_array_equal(recent.obs0[:, 0], [3, 4])

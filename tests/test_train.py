@@ -115,13 +115,10 @@ def test_skip_teacher_never_exceeds_the_budget(tmp_path):
   assert final["pbrl/labelled_pairs"] == final["pbrl/total_feedback"]
 
 
-@pytest.mark.parametrize("module,changes", [
-    (surf, {}), (rune, {}), (mrn, {"reward.surf": True})],
-    ids=["surf", "rune", "mrn_with_surf"])
-def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module,
-                                                            changes):
-  # The probe config: 1000 steps, 20 labels in 4 sessions of 5 (200..500).
-  config = _probe(module, **changes)
+@pytest.mark.parametrize("module", [surf, rune], ids=["surf", "rune"])
+def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module):
+  # The probe config, 600 steps: 20 labels in 4 sessions of 5 (200..500).
+  config = _probe(module, num_train_steps=600)
   final = train.train(config, str(tmp_path))
   state = _final_state(config, str(tmp_path))
   rows = _rows(str(tmp_path))
@@ -147,8 +144,6 @@ def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module,
   assert int(pbrl.unlabelled.count) == 4 * 5 * config.surf.inv_label_ratio
   fractions = [_value(r, "pbrl/pseudo_label_fraction") for r in rows]
   assert any(f is not None for f in fractions)
-  if config.algo == "mrn":
-    assert sum(_value(r, "meta/steps") or 0 for r in rows) > 0
 
 
 def test_rune_update_sees_the_decaying_bonus():

@@ -273,12 +273,6 @@ class PPOTrainer:
     """The arguments of :attr:`evaluate` for the state ``ts``."""
     return (ts.params["policy"], ts.obs_stats), keys
 
-  def eval_keys(self, step: int):
-    """The key(s) of the evaluation at ``step`` (one per seed if seeded)."""
-    keys = [train_lib.eval_key(s, step) for s in self.seeds]
-    return keys[0] if self.num_seeds == 1 else jnp.stack(keys)
-
-  def run_eval(self, ts: PPOState, step: int) -> list[dict]:
-    """The evaluation at ``step``: one host metrics dict per seed."""
-    metrics = self.evaluate(*self.eval_args(ts, self.eval_keys(step)))
-    return train_lib.host_metrics(metrics, self.num_seeds)
+  # The SAC trainer's, through ``seeds``, ``evaluate`` and ``eval_args``.
+  eval_keys = train_lib.Trainer.eval_keys
+  run_eval = train_lib.Trainer.run_eval
