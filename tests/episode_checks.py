@@ -11,7 +11,6 @@ at 0.
 """
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 
