@@ -70,6 +70,23 @@ class TrainState:
   pbrl: Any = None
 
 
+def record_episodes(episode_return, recent_returns, num_episodes, reward,
+                    done):
+  """Adds a step's true ``reward`` to the running episode returns and, where
+  episodes ended (``done``), pushes their mean onto ``recent_returns``.
+  Returns the three updated (the SAC and PPO trainers' bookkeeping)."""
+  episode_return = episode_return + reward
+  ended = done > 0
+  num_ended = ended.sum()
+  finished = jnp.where(ended, episode_return, 0.0).sum()
+  recent_returns = jax.lax.cond(
+      num_ended > 0,
+      lambda r: jnp.roll(r, 1).at[0].set(finished / num_ended),
+      lambda r: r, recent_returns)
+  return (jnp.where(ended, 0.0, episode_return), recent_returns,
+          num_episodes + num_ended)
+
+
 def switch_with_metrics(index, branches, *operands):
   """``lax.switch`` whose branches may return different metric keys.
 
@@ -232,23 +249,16 @@ class Trainer:
                            env_state.info["terminal_obs"], true_reward,
                            stored_reward, terminal, truncation)
     # Episode bookkeeping for logging and the teacher's margin.
-    episode_return = ts.episode_return + true_reward
-    done = env_state.done > 0
-    finished = jnp.where(done, episode_return, 0.0).sum()
-    num_done = done.sum()
-
-    def push(recent):
-      return jnp.roll(recent, 1).at[0].set(finished / num_done)
-
-    recent = jax.lax.cond(num_done > 0, push, lambda r: r, ts.recent_returns)
+    episode_return, recent, num_episodes = record_episodes(
+        ts.episode_return, ts.recent_returns, ts.num_episodes, true_reward,
+        env_state.done)
     pbrl = ts.pbrl
     if self.pbrl is not None:
-      pbrl = self.pbrl.record_step(pbrl, obs, action, true_reward, done)
+      pbrl = self.pbrl.record_step(pbrl, obs, action, true_reward,
+                                   env_state.done > 0)
     return ts.replace(
-        env_state=env_state, buffer=buffer,
-        episode_return=jnp.where(done, 0.0, episode_return),
-        recent_returns=recent, num_episodes=ts.num_episodes + num_done,
-        pbrl=pbrl)
+        env_state=env_state, buffer=buffer, episode_return=episode_return,
+        recent_returns=recent, num_episodes=num_episodes, pbrl=pbrl)
 
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
                   num_updates: int | None = None,

@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Callable, NamedTuple
 
 import jax
-import jax.numpy as jnp
 
 from mrn_jax import reward
 
@@ -56,20 +55,3 @@ def learned_reward(ts, obs, action, next_state):
 # ``obs`` raw, ``action`` the clipped action the env executed.
 REWARD_FNS: dict[str, Callable] = {"ppo": true_reward,
                                    "prefppo": learned_reward}
-
-
-def record_episodes(episode_return, recent_returns, num_episodes, reward,
-                    done):
-  """Adds a step's true ``reward`` to the running episode returns and, where
-  episodes ended (``done``), pushes their mean onto ``recent_returns`` (as
-  the SAC trainer does). Returns the three updated."""
-  episode_return = episode_return + reward
-  ended = done > 0
-  num_ended = ended.sum()
-  finished = jnp.where(ended, episode_return, 0.0).sum()
-  recent_returns = jax.lax.cond(
-      num_ended > 0,
-      lambda r: jnp.roll(r, 1).at[0].set(finished / num_ended),
-      lambda r: r, recent_returns)
-  return (jnp.where(ended, 0.0, episode_return), recent_returns,
-          num_episodes + num_ended)

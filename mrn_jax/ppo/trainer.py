@@ -37,7 +37,6 @@ from mrn_jax import seeds as seeds_lib
 from mrn_jax import train as train_lib
 from mrn_jax.ppo import config as ppo_config, learner as learner_lib
 from mrn_jax.ppo import losses, networks, prefppo
-from mrn_jax.ppo import rollout as rollout_lib
 from mrn_jax.ppo.rollout import REWARD_FNS, Transition
 
 
@@ -180,7 +179,7 @@ class PPOTrainer:
         reward=self.reward_fn(ts, obs, env_action, env_state),
         termination=env_state.done * (1.0 - truncation),
         truncation=truncation, next_obs=env_state.info["terminal_obs"])
-    episode_return, recent, num_episodes = rollout_lib.record_episodes(
+    episode_return, recent, num_episodes = train_lib.record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
     pbrl = ts.pbrl
