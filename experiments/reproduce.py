@@ -11,11 +11,13 @@ Suites (:data:`SUITES`):
   (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps):
   SAC on walker_walk and cheetah_run with 3 seeds and one update per env
   step; PEBBLE and MRN on walker_walk and door-open with 5 seeds, 100 labels
-  and one update per 4 env steps.
+  and one update per 4 env steps; and the methods on walker_walk (figure
+  ``walker_methods``): SAC at PEBBLE's update rate, SURF, RUNE and PrefPPO
+  with 3 seeds and 100 labels beside the PEBBLE and MRN cells.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
-``<root>/<suite>/<algo>/<task>[/labels_<n>]`` whose seeds train together in
+``<root>/<suite>/<algo>/<task>[/labels_<n>][/<variant>]`` whose seeds train together in
 one program (``num_seeds``). A cell whose checkpoint is at
 ``num_train_steps`` is skipped; one with an earlier checkpoint resumes from
 it (``mrn_jax.train.train``); so the command can be killed and relaunched.
@@ -73,11 +75,18 @@ class Cell:
   num_seeds: int
   labels: int = 0  # 0: the config's max_feedback
   overrides: tuple = ()  # ((field, value), ...) set on the config
+  variant: str = ""  # names a cell that differs from another only in overrides
+  also_in: tuple = ()  # further figures that show this cell
 
   @property
   def name(self) -> str:
-    return f"{self.algo}/{self.task}" + (f"/labels_{self.labels}"
-                                         if self.labels else "")
+    return (f"{self.algo}/{self.task}"
+            + (f"/labels_{self.labels}" if self.labels else "")
+            + (f"/{self.variant}" if self.variant else ""))
+
+  @property
+  def figures(self) -> tuple:
+    return (self.figure,) + self.also_in
 
   def config(self):
     """The cell's validated experiment config."""
@@ -112,20 +121,41 @@ def paper_cells() -> list[Cell]:
   return cells
 
 
+# PrefPPO at the CPU suite's size: one 16 × 125-step rollout per chunk, the
+# unsupervised phase ending at 16k steps (the first whole episode of each of
+# its 16 envs; PEBBLE's cells: 10k) and 10 labels every 8k steps (PEBBLE's:
+# every 5k), so its 100 labels are spent by 88k of the 100k steps.
+PREFPPO_CPU = (("num_train_steps", 100_000), ("log_frequency", 2000),
+               ("eval_frequency", 10_000), ("checkpoint_frequency", 10_000),
+               ("unsup.num_unsup_steps", 16_000),
+               ("reward.num_interact", 8000))
+
+
 def cpu_cells() -> list[Cell]:
   """SAC first (the upper bound, one update per env step), then PEBBLE vs
   MRN on walker_walk and door-open (100 labels: door-open's 1000 per 1M
   steps scaled to 100k), with one update per 4 env steps so the grid fits
-  a 2-core CPU in under 3 hours."""
+  a 2-core CPU in under 3 hours; then the other methods on walker_walk
+  with 100 labels, 3 seeds (figure ``walker_methods``, which also shows the
+  walker PEBBLE and MRN cells)."""
   one_update_per_env_step = (("updates_per_step", 4),)  # 4 envs
   one_update_per_4_env_steps = (("updates_per_step", 1),)
   cells = [Cell("cpu", "sac", task, f"{task}_cpu", 3,
                 overrides=one_update_per_env_step)
            for task in ("walker_walk", "cheetah_run")]
   cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
-                 overrides=one_update_per_4_env_steps)
+                 overrides=one_update_per_4_env_steps,
+                 also_in=("walker_methods",) if task == "walker_walk" else ())
             for task in ("walker_walk", "door-open")
             for algo in ("pebble", "mrn")]
+  cells += [Cell("walker_methods", algo, "walker_walk", "walker_walk_cpu", 3,
+                 overrides=one_update_per_4_env_steps)
+            for algo in ("surf", "rune")]
+  cells += [Cell("walker_methods", "prefppo", "walker_walk",
+                 "walker_walk_cpu", 3, overrides=PREFPPO_CPU),
+            Cell("walker_methods", "sac", "walker_walk", "walker_walk_cpu", 3,
+                 overrides=one_update_per_4_env_steps,
+                 variant="one_update_per_4_env_steps")]
   return cells
 
 
@@ -142,11 +172,13 @@ SUITES = {"paper": paper_cells, "cpu": cpu_cells, "smoke": smoke_cells}
 def status(cell: Cell, workdir: str) -> str:
   """``done`` (checkpoint at num_train_steps), ``resume`` (an earlier one)
   or ``new``."""
-  from mrn_jax import checkpoint
   directory = os.path.join(workdir, "checkpoints")
   if not os.path.isdir(directory):
     return "new"
-  steps = checkpoint.Checkpointer(directory).steps()
+  # Finished checkpoints are directories named by their step (orbax writes
+  # into a temporary name and renames); read them without starting orbax.
+  steps = sorted(int(name) for name in os.listdir(directory)
+                 if name.isdigit())
   if not steps:
     return "new"
   return "done" if steps[-1] >= cell.config().num_train_steps else "resume"
@@ -162,11 +194,12 @@ def _run_subprocess(cell: Cell, suite: str, root: str, workdir: str,
   """Trains ``cell`` in a child process (``--cell``), pinned to ``core``."""
   cmd = [sys.executable, os.path.abspath(__file__), "--suite", suite,
          "--root", os.path.dirname(root), "--cell", cell.name]
+  if core is not None:  # the child pins itself before JAX starts threads
+    cmd += ["--core", str(core)]
   os.makedirs(workdir, exist_ok=True)
-  pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
   with open(os.path.join(workdir, "reproduce.log"), "a") as log:
     done = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT,
-                          preexec_fn=pin, cwd=os.path.dirname(_HERE))
+                          cwd=os.path.dirname(_HERE))
   if done.returncode != 0:
     raise RuntimeError(f"{cell.name}: its process exited with "
                        f"{done.returncode}; see {workdir}/reproduce.log")
@@ -235,6 +268,7 @@ def report(cells: list[Cell], root: str) -> str:
     if not os.path.exists(os.path.join(workdir, "metrics.csv")):
       continue
     label = cell.algo + (f" ({cell.labels} labels)" if cell.labels else "")
+    label += f" [{cell.variant}]" if cell.variant else ""
     row = {}
     for metric in (_metric(cell.task), "eval/q_mse_normalized"):
       runs = plot.load_runs(workdir, metric)
@@ -245,13 +279,15 @@ def report(cells: list[Cell], root: str) -> str:
     if _metric(cell.task) not in row:
       continue
     steps, table = row[_metric(cell.task)]
-    by_figure.setdefault(cell.figure, {}).setdefault(cell.task, []).append(
-        (label, steps, table))
+    for figure in cell.figures:
+      by_figure.setdefault(figure, {}).setdefault(cell.task, []).append(
+          (label, steps, table))
     final = f"{table[:, -1].mean():.3g} ± {table[:, -1].std():.2g}"
     q = row.get("eval/q_mse_normalized")
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
-    lines.append(f"| {cell.figure} | {cell.task} | {cell.algo} | "
+    algo = cell.algo + (f" ({cell.variant})" if cell.variant else "")
+    lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {algo} | "
                  f"{'—' if cell.algo == 'sac' else cell.labels or cell.config().reward.max_feedback} | "
                  f"{table.shape[0]} | {int(steps[-1])} | {final} | {q_text} | "
                  f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")
@@ -299,7 +335,10 @@ def main(argv=None) -> int:
   parser.add_argument("--report_only", action="store_true",
                       help="write the figures and table from what exists")
   parser.add_argument("--cell", default="", help=argparse.SUPPRESS)
+  parser.add_argument("--core", type=int, default=None, help=argparse.SUPPRESS)
   args = parser.parse_args(argv)
+  if args.core is not None:
+    os.sched_setaffinity(0, {args.core})
   if args.jobs < 1:
     parser.error(f"--jobs must be >= 1, got {args.jobs}")
   root = os.path.join(args.root, args.suite)

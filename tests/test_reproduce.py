@@ -45,6 +45,32 @@ def test_every_cell_of_every_suite_has_a_valid_config():
   assert door.num_train_steps == 100_000
 
 
+def test_cpu_methods_comparison_is_like_for_like():
+  """walker_walk with 100 labels, 3 seeds, 100k steps for every method; the
+  figure also shows the PEBBLE and MRN cells; each spends its budget."""
+  cells = reproduce.cpu_cells()
+  shown = {c.name: c for c in cells if "walker_methods" in c.figures}
+  assert set(shown) == {"sac/walker_walk/one_update_per_4_env_steps",
+                        "pebble/walker_walk", "mrn/walker_walk",
+                        "surf/walker_walk", "rune/walker_walk",
+                        "prefppo/walker_walk"}
+  for name, cell in shown.items():
+    config = cell.config()
+    assert config.num_train_steps == 100_000 and cell.num_seeds >= 3, name
+    algorithm = config_lib.algorithm(config)
+    if algorithm.on_policy:
+      continue
+    assert config.updates_per_step == 1, name  # one update per 4 env steps
+  for name in ("surf/walker_walk", "rune/walker_walk", "prefppo/walker_walk"):
+    r = shown[name].config().reward
+    assert r.max_feedback == 100 and shown[name].num_seeds == 3
+    first = (shown[name].config().num_seed_steps
+             + shown[name].config().unsup.num_unsup_steps)
+    last = first + (-(-r.max_feedback // r.reward_batch) - 1) * r.num_interact
+    assert last < 100_000, name  # the whole budget is spent in the run
+  assert config_lib.algorithm(shown["surf/walker_walk"].config()).surf
+
+
 def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
   root = str(tmp_path)
   assert reproduce.main(["--suite", "smoke", "--root", root,
