@@ -37,6 +37,7 @@ ALGORITHMS = {
 }
 ALGOS = tuple(ALGORITHMS)
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
+HUMAN_TEACHER = "human"  # a person labels in a browser (mrn_jax.person)
 
 
 class ConfigError(ValueError):
@@ -137,6 +138,26 @@ def validate(config) -> None:
     validate_ppo(config)
 
 
+def _validate_person(config) -> None:
+  """A person labels one run, from rendered MuJoCo segments."""
+  _check(config.get("num_seeds", 1) == 1, "num_seeds",
+         f"reward.teacher='human' labels one seed's queries; got num_seeds="
+         f"{config.get('num_seeds')}")
+  _check(not algorithm(config).surf, "reward.teacher",
+         "'human' does not run with SURF (its sessions label inside the "
+         "compiled program)")
+  _check(registry.get_spec(config.task).family != "probe", "reward.teacher",
+         f"'human' needs a rendered task; {config.task!r} is a probe")
+  h = config.human
+  for field in ("video_width", "video_height", "fps"):
+    _positive_int(config, f"human.{field}")
+  _check(h.video_width % 2 == 0 and h.video_height % 2 == 0,
+         "human.video_width",
+         "H.264 needs even sizes: video_width and video_height must be even")
+  _check(isinstance(h.port, int) and 0 <= h.port < 65536, "human.port",
+         f"must be 0 (any free port) or a port number, got {h.port!r}")
+
+
 def _validate_pbrl(config, task_config) -> None:
   r = config.reward
   for field in ("ensemble_size", "hidden_dim", "hidden_depth", "batch_size",
@@ -150,8 +171,11 @@ def _validate_pbrl(config, task_config) -> None:
   _check(r.feed_type in FEED_TYPES, "reward.feed_type",
          f"unknown feed_type {r.feed_type!r}; valid: "
          + ", ".join(f"{k} ({v})" for k, v in FEED_TYPES.items()))
-  _check(r.teacher in TEACHERS, "reward.teacher",
-         f"unknown teacher {r.teacher!r}; valid: {', '.join(TEACHERS)}")
+  _check(r.teacher in TEACHERS + (HUMAN_TEACHER,), "reward.teacher",
+         f"unknown teacher {r.teacher!r}; valid: "
+         f"{', '.join(TEACHERS + (HUMAN_TEACHER,))}")
+  if r.teacher == HUMAN_TEACHER:
+    _validate_person(config)
   episode_length = int(task_config.episode_length)
   stored = r.segment_length + (2 * config.surf.window
                                 if algorithm(config).surf else 0)

@@ -72,7 +72,13 @@ class RewardPhases:
     r = config.reward
     self.algorithm = config_lib.algorithm(config)
     self.optimizer = reward.make_reward_optimizer(r.lr)
-    self.teacher = reward.make_teacher(r.teacher)
+    # A person labels in a browser (mrn_jax.person), or a scripted teacher.
+    self.waits_for_person = r.teacher == config_lib.HUMAN_TEACHER
+    self.person = None  # the PersonTeacher, from open() (a person only)
+    self.should_stop = lambda: False
+    self.before_session = lambda: None
+    self.teacher = None if self.waits_for_person else reward.make_teacher(
+        r.teacher)
     # Extra steps stored on each side of a segment (SURF's window).
     self.window = config.surf.window if self.algorithm.surf else 0
     if self.algorithm.surf:
@@ -86,19 +92,31 @@ class RewardPhases:
           inv_label_ratio=s.inv_label_ratio, reward_update=s.reward_update,
           segment_length=r.segment_length, window=s.window,
           large_batch=r.large_batch, batch_size=r.batch_size)
+    elif self.waits_for_person:
+      select, self.person_update = reward.make_person_session(
+          self._reward_trainer(), feed_type=r.feed_type,
+          num_queries=r.reward_batch, segment_length=r.segment_length,
+          large_batch=r.large_batch)
+      self.person_select = jax.jit(select)
+      self.person_feedback = jax.jit(trainer.placement.wrap(
+          self._person_feedback), donate_argnums=0)
     else:
       self.session = reward.make_feedback_session(
-          self.teacher, reward.make_reward_trainer(
-              self.optimizer, max_epochs=r.reward_update,
-              batch_size=r.batch_size),
-          feed_type=r.feed_type, num_queries=r.reward_batch,
-          segment_length=r.segment_length, large_batch=r.large_batch)
+          self.teacher, self._reward_trainer(), feed_type=r.feed_type,
+          num_queries=r.reward_batch, segment_length=r.segment_length,
+          large_batch=r.large_batch)
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
     feedback = self._feedback
     if trainer.num_seeds > 1:
       feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
     self.feedback = jax.jit(trainer.placement.wrap(feedback),
                             donate_argnums=0)
+
+  def _reward_trainer(self):
+    r = self.config.reward
+    return reward.make_reward_trainer(self.optimizer,
+                                      max_epochs=r.reward_update,
+                                      batch_size=r.batch_size)
 
   @property
   def is_mrn(self) -> bool:
@@ -130,7 +148,9 @@ class RewardPhases:
             t.action_size),
         episodes=reward.init_episode_store(
             self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
-            max_episodes=r.num_episodes),
+            max_episodes=r.num_episodes,
+            # a person sees rendered segments: keep the physics positions
+            qpos_size=t.env.mj_model.nq if self.waits_for_person else 0),
         entropy_stats=pebble.init_running_stats(),
         total_feedback=jnp.zeros((), jnp.int32),
         num_sessions=jnp.zeros((), jnp.int32),
@@ -141,12 +161,18 @@ class RewardPhases:
   def reward_fn(self, params):
     return lambda obs, action: reward.mean_reward(params, obs, action)
 
-  def record_step(self, pbrl: PbRLState, obs, action, true_reward, done):
+  def record_step(self, pbrl: PbRLState, obs, action, true_reward, done,
+                  env_state=None):
     """Records one env step into the episode store (the teacher reads the
-    true reward; queries are drawn from the last ``num_episodes``)."""
+    true reward; queries are drawn from the last ``num_episodes``), with
+    the physics positions of ``env_state`` (the state ``obs`` came from)
+    when a person labels."""
     del done  # fixed-length episodes: the store counts steps itself
+    qpos = None
+    if pbrl.episodes.qpos is not None:
+      qpos = env_state.data.qpos
     return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
-                                                 true_reward))
+                                                 true_reward, qpos))
 
   def chunk_metrics(self, ts) -> dict:
     return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),
@@ -185,6 +211,23 @@ class RewardPhases:
       learner, prefs, metrics = self.session(pbrl.reward, pbrl.prefs,
                                              pbrl.episodes, session_key,
                                              first, budget_left)
+    return self._record_session(ts.replace(pbrl=pbrl), learner, prefs,
+                                metrics, first, learner_keys)
+
+  def _person_feedback(self, ts, key, first, pairs, label, valid):
+    """:meth:`_feedback` with a person's labels of the selected ``pairs``
+    (the same keys, so only the labels differ from a scripted session)."""
+    session_key, *learner_keys = jax.random.split(key, 3)
+    pbrl = ts.pbrl
+    learner, prefs, metrics = self.person_update(
+        pbrl.reward, pbrl.prefs, pairs, label, valid, session_key)
+    return self._record_session(ts, learner, prefs, metrics, first,
+                                learner_keys)
+
+  def _record_session(self, ts, learner, prefs, metrics, first, learner_keys):
+    """Counts a session's labels into the state, then
+    :meth:`after_session`; returns ``(ts, scalar metrics)``."""
+    pbrl = ts.pbrl
     labelled = metrics["reward/labelled"].astype(jnp.int32)
     pbrl = pbrl.replace(reward=learner, prefs=prefs,
                         total_feedback=pbrl.total_feedback + labelled,
@@ -232,7 +275,67 @@ class RewardPhases:
     active = self.labels_left(ts)
     if not due or not active.any():
       return ts, none
-    ts, metrics = self.feedback(*self.feedback_args(ts, step))
+    if self.waits_for_person:
+      ts, metrics = self._person_session(ts, step)
+    else:
+      ts, metrics = self.feedback(*self.feedback_args(ts, step))
     self.check_feedback(ts)
     per_seed = train_lib.host_metrics(metrics, num_seeds)
     return ts, [m if ran else {} for m, ran in zip(per_seed, active)]
+
+  # -- a person as the teacher (reward.teacher = "human") -------------------
+  def open(self, workdir: str, should_stop=lambda: False,
+           before_session=lambda: None) -> None:
+    """Starts the label server when a person labels (nothing otherwise);
+    ``should_stop`` is polled while waiting for labels, ``before_session``
+    called before each session (the trainer flushes metrics.csv, which the
+    page's learning curve reads)."""
+    if not self.waits_for_person or self.person is not None:
+      return
+    from mrn_jax import person
+    h = self.config.human
+    self.person = person.PersonTeacher(
+        workdir, self.config.task, host=h.host, port=h.port,
+        width=h.video_width, height=h.video_height, fps=h.fps)
+    self.should_stop, self.before_session = should_stop, before_session
+
+  def close(self) -> None:
+    if self.person is not None:
+      self.person.close()
+      self.person = None
+
+  def _person_session(self, ts, step: int):
+    """A session labelled by a person: select (compiled), render, serve and
+    wait on the host, then train (compiled). The budget caps the pairs
+    shown; pairs are padded to ``reward_batch`` so one program serves every
+    session."""
+    import numpy as np
+    if self.person is None:
+      raise RuntimeError("reward.teacher='human' needs the label server: "
+                         "call open(workdir) first (mrn_jax.train.train "
+                         "does)")
+    cfg = self.config
+    _, key, first = self.feedback_args(ts, step)
+    pbrl = ts.pbrl
+    session_key, _, _ = jax.random.split(key, 3)
+    selected = self.person_select(pbrl.reward, pbrl.prefs, pbrl.episodes,
+                                  session_key, first)
+    budget_left = cfg.reward.max_feedback - int(pbrl.total_feedback)
+    shown = min(cfg.reward.reward_batch, budget_left)
+    from mrn_jax import person
+    pairs = {f: np.asarray(getattr(selected, f))[:shown]
+             for f in person.PAIR_FIELDS}
+    info = {"step": step, "labels_left": budget_left,
+            "accuracy": float(pbrl.accuracy),
+            "labelled_pairs": int(pbrl.prefs.count)}
+    self.before_session()
+    pairs, label, valid = self.person.label(
+        int(pbrl.num_sessions), pairs, info, self.should_stop)
+    pad = cfg.reward.reward_batch - len(label)
+    padded = lambda x: np.concatenate([x, np.zeros((pad,) + x.shape[1:],
+                                                   x.dtype)])
+    batch = reward.SegmentPairs(**{f: padded(pairs[f])
+                                   for f in ("obs0", "action0", "reward0",
+                                             "obs1", "action1", "reward1")})
+    return self.person_feedback(ts, key, first, batch, padded(label),
+                                padded(valid))

@@ -21,6 +21,7 @@ chunk, evaluation or feedback session stalls.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -38,6 +39,7 @@ import optax
 from mrn_jax import config as config_lib
 from mrn_jax import devices as devices_lib, envs, evaluation, replay
 from mrn_jax import seeds as seeds_lib
+from mrn_jax.person import LabellingInterrupted
 from mrn_jax.rl import sac as sac_lib
 
 NUM_RECENT_RETURNS = 10  # training episodes averaged for the teacher's margin
@@ -255,7 +257,7 @@ class Trainer:
     pbrl = ts.pbrl
     if self.pbrl is not None:
       pbrl = self.pbrl.record_step(pbrl, obs, action, true_reward,
-                                   env_state.done > 0)
+                                   env_state.done > 0, ts.env_state)
     return ts.replace(
         env_state=env_state, buffer=buffer, episode_return=episode_return,
         recent_returns=recent, num_episodes=num_episodes, pbrl=pbrl)
@@ -473,6 +475,14 @@ def _chunk_kind(config, step: int) -> str:
   return "chunk:update"
 
 
+def _feedback_watch(trainer, watchdog, step: int):
+  """The watchdog's deadline on a feedback session; none while a person
+  labels (that takes as long as it takes)."""
+  if trainer.pbrl.waits_for_person:
+    return contextlib.nullcontext()
+  return watchdog.watch("feedback", step, f"feedback session at step {step}")
+
+
 def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   """Compiles the run's programs ahead of time, saying so, and installs the
   compiled executables on ``trainer``."""
@@ -480,7 +490,8 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
-  if trainer.pbrl is not None and step < config.num_train_steps:
+  if (trainer.pbrl is not None and step < config.num_train_steps
+      and not trainer.pbrl.waits_for_person):  # a person's: two programs
     programs.append(("feedback session", "feedback", trainer.pbrl,
                      trainer.pbrl.feedback_args(ts, 0)))
   names = ", ".join(p[0] for p in programs)
@@ -554,6 +565,9 @@ def train(config, workdir: str, *, progress_bar=None,
         resume_step=step if restored is not None else None,
         seeds=trainer.seeds)
     watchdog.on_fire.append(log.flush)
+    if trainer.pbrl is not None and not complete:  # a person's label server
+      trainer.pbrl.open(workdir, should_stop=lambda: stop.received is not None,
+                        before_session=log.flush)
     last = log.last_rows()
     if complete:
       _say(f"the run in {workdir} is complete ({step} steps)")
@@ -569,9 +583,11 @@ def train(config, workdir: str, *, progress_bar=None,
         raise Interrupted(stop.received, step, ckpt.directory)
       extra = [{} for _ in trainer.seeds]
       if trainer.pbrl is not None:
-        with watchdog.watch("feedback", step,
-                            f"feedback session at step {step}"):
-          ts, extra = trainer.pbrl.before_chunk(ts, step)
+        try:
+          with _feedback_watch(trainer, watchdog, step):
+            ts, extra = trainer.pbrl.before_chunk(ts, step)
+        except LabellingInterrupted:
+          continue  # the stop above saves the checkpoint; labels are kept
       start = time.perf_counter()
       end = step + config.log_frequency
       with watchdog.watch(_chunk_kind(config, step), step,
@@ -612,6 +628,8 @@ def train(config, workdir: str, *, progress_bar=None,
   finally:
     stop.__exit__()
     watchdog.stop()
+    if trainer.pbrl is not None:
+      trainer.pbrl.close()
     if log is not None:
       log.close()
   return logger_lib.seed_mean(last)

@@ -186,7 +186,7 @@ def test_episode_store_holds_whole_episodes(run):
     np.testing.assert_array_equal(store.obs[slot], obs[round_, :, env])
   # Sampled segments follow the probe's dynamics step to step: none
   # straddles a reset.
-  seg_obs, seg_action, _ = episode_store.sample_segments(
+  seg_obs, seg_action, _, _ = episode_store.sample_segments(
       store, jax.random.PRNGKey(0), 64, 3)
   np.testing.assert_allclose(
       seg_obs[:, 1:], seg_obs[:, :-1] + probe.STEP_SIZE * np.clip(

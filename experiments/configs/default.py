@@ -57,10 +57,17 @@ def get_config():
   c.reward.reward_update = 50  # max epochs per training session
   c.reward.feed_type = 1  # query selection: 0 uniform, 1 disagreement, 2 entropy, 3 k-center, 4 k-center + disagreement, 5 k-center + entropy
   c.reward.large_batch = 10  # candidate multiplier for disagreement/entropy
-  c.reward.teacher = "oracle"  # oracle, mistake, noisy, skip, myopic, equal
+  c.reward.teacher = "oracle"  # oracle, mistake, noisy, skip, myopic, equal (B-Pref), or human (a person, in a browser: the human section)
   c.reward.num_episodes = 100  # most recent episodes queries are drawn from
   c.reward.dataset_capacity = 0  # preference pairs kept; 0 means max_feedback
   c.reward.surf = False  # train the reward with SURF (the surf section) on any PbRL algo, e.g. MRN
+
+  c.human = config_dict.ConfigDict()  # reward.teacher='human': the labelling page (mrn_jax.person)
+  c.human.host = "127.0.0.1"  # address the label server binds (the page's URL carries a per-run token)
+  c.human.port = 0  # its port; 0 picks a free one (the URL is printed)
+  c.human.video_width = 320  # rendered segment width in pixels (even)
+  c.human.video_height = 240  # rendered segment height in pixels (even)
+  c.human.fps = 20  # playback frame rate of the segment videos
 
   c.surf = config_dict.ConfigDict()  # SURF (algo 'surf', or reward.surf): REFERENCE.md §1
   c.surf.window = 5  # extra steps stored on each side of a segment (stored: segment_length + 2·window)

@@ -185,7 +185,7 @@ class PPOTrainer:
     pbrl = ts.pbrl
     if self.pbrl is not None:  # queries are drawn from these episodes
       pbrl = self.pbrl.record_step(pbrl, obs, env_action, env_state.reward,
-                                   env_state.done)
+                                   env_state.done, ts.env_state)
     ts = ts.replace(env_state=env_state, episode_return=episode_return,
                     recent_returns=recent, num_episodes=num_episodes,
                     env_steps=ts.env_steps + self.config.num_envs, pbrl=pbrl)

@@ -51,14 +51,50 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
         prefs, budget_left, feed_type=feed_type, num_queries=num_queries,
         segment_length=segment_length, window=0, large_batch=large_batch,
         margin_episodes=margin_episodes)
-    prefs = preferences.append(prefs, pairs.obs0, pairs.action0, pairs.obs1,
-                               pairs.action1, label, valid)
-    reward_state, metrics = trainer(reward_state, prefs, train_key)
-    metrics = dict(metrics, **{"reward/labelled": valid.sum(),
-                               "reward/margin": margin})
-    return reward_state, prefs, metrics
+    return _append_and_train(trainer, reward_state, prefs, pairs, label,
+                             valid, train_key, margin)
 
   return session
+
+
+def make_person_session(trainer: RewardTrainer, *, feed_type: int,
+                        num_queries: int, segment_length: int = 50,
+                        large_batch: int = 10):
+  """:func:`make_feedback_session` cut where a person labels: the selection
+  and the training, each pure and jittable, with the labels in between
+  from the host. With the same key they select and train as the scripted
+  session does.
+
+  Returns:
+    ``(select, update)``: ``select(reward_state, prefs, store, key, first)
+    -> SegmentPairs`` and ``update(reward_state, prefs, pairs, label, valid,
+    key) -> (reward_state, prefs, metrics)``, with ``label`` (P,) in {0, 1,
+    0.5} (segment 1 preferred) and ``valid`` (P,) false for skipped pairs.
+  """
+  feed_type = selection.validate_feed_type(feed_type)
+
+  def select(reward_state, prefs, store, key, first=False):
+    select_key, _, _ = jax.random.split(key, 3)
+    return _select(store, select_key, reward_state.params, first, feed_type,
+                   num_queries, segment_length, large_batch, prefs)
+
+  def update(reward_state, prefs, pairs, label, valid, key):
+    _, _, train_key = jax.random.split(key, 3)
+    return _append_and_train(trainer, reward_state, prefs, pairs, label,
+                             valid, train_key, jnp.zeros(()))
+
+  return select, update
+
+
+def _append_and_train(trainer, reward_state, prefs, pairs, label, valid,
+                      train_key, margin):
+  """Appends the labelled pairs and trains; the session's metrics."""
+  prefs = preferences.append(prefs, pairs.obs0, pairs.action0, pairs.obs1,
+                             pairs.action1, label, valid)
+  reward_state, metrics = trainer(reward_state, prefs, train_key)
+  metrics = dict(metrics, **{"reward/labelled": valid.sum(),
+                             "reward/margin": margin})
+  return reward_state, prefs, metrics
 
 
 def _labelled_queries(teacher, store, select_key, teacher_key, params, first,

@@ -1,0 +1,176 @@
+"""A person as the teacher (``reward.teacher = "human"``): the host side.
+
+At a feedback session the trainer selects the query pairs in its compiled
+program (:func:`mrn_jax.reward.make_person_session`) and hands them to
+:meth:`PersonTeacher.label`, which
+
+1. keeps them in ``<workdir>/labelling/session_<k>/pairs.npz`` (a relaunch
+   shows the same pairs again, and ``mrn-label`` can label them offline);
+2. renders each pair to two MP4s in a background thread and publishes each
+   pair to the label server (:mod:`mrn_jax.labelling`) as soon as it is
+   rendered, so the person labels the first pairs while the rest render;
+3. waits until every pair has a label (left, right, equal) or was skipped.
+
+Every label is appended to ``<workdir>/labels.jsonl`` by the server as it
+is given, so a crash or relaunch loses none: labels already there for the
+session are not asked again. Skipped pairs cost no budget, as with the
+scripted skip teacher. The label is the probability that the right
+segment (segment 1) is preferred: left 0, right 1, equal 0.5.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+PAIR_FIELDS = ("obs0", "action0", "reward0", "qpos0", "obs1", "action1",
+               "reward1", "qpos1")
+
+
+class LabellingInterrupted(Exception):
+  """The run was asked to stop while it waited for labels."""
+
+
+def session_dir(workdir: str, session: int) -> str:
+  return os.path.join(workdir, "labelling", f"session_{session:03d}")
+
+
+def save_pairs(path: str, pairs: dict) -> None:
+  """Writes a session's pairs (numpy arrays by :data:`PAIR_FIELDS`)
+  atomically."""
+  os.makedirs(os.path.dirname(path), exist_ok=True)
+  tmp = path + ".tmp.npz"
+  np.savez(tmp, **{k: pairs[k] for k in PAIR_FIELDS})
+  os.replace(tmp, path)
+
+
+def load_pairs(path: str) -> dict:
+  with np.load(path) as data:
+    return {k: data[k] for k in PAIR_FIELDS}
+
+
+def write_curve(workdir: str, path: str, metric: str = "eval/episode_return"
+                ) -> bool:
+  """Plots ``metric`` against env steps from ``metrics.csv``; False if
+  there is nothing to plot yet."""
+  steps, values = [], []
+  csv_path = os.path.join(workdir, "metrics.csv")
+  if not os.path.exists(csv_path):
+    return False
+  with open(csv_path) as f:
+    for row in csv.DictReader(f):
+      if row.get(metric):
+        steps.append(int(row["step"]))
+        values.append(float(row[metric]))
+  if not steps:
+    return False
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, ax = plt.subplots(figsize=(4.5, 2.8))
+  ax.plot(steps, values, marker="o", markersize=3)
+  ax.set_xlabel("env steps")
+  ax.set_ylabel(metric.split("/", 1)[1].replace("_", " "))
+  ax.set_title("evaluation (true reward)")
+  ax.grid(alpha=0.3)
+  fig.tight_layout()
+  tmp = path + ".tmp.png"
+  fig.savefig(tmp, dpi=90)
+  plt.close(fig)
+  os.replace(tmp, path)
+  return True
+
+
+class PersonTeacher:
+  """Serves query pairs to a person in a browser and returns the labels.
+
+  Args:
+    workdir: the run directory.
+    task: the task's registry name (for rendering).
+    host, port: where the label server listens (port 0: any free port).
+    width, height, fps: the videos' size and frame rate.
+    say: prints the URL and progress.
+  """
+
+  def __init__(self, workdir: str, task: str, *, host: str = "127.0.0.1",
+               port: int = 0, width: int = 320, height: int = 240,
+               fps: int = 20, say: Callable[[str], None] = print):
+    from mrn_jax import labelling
+    self.workdir, self.task = workdir, task
+    self.size, self.fps, self.say = (width, height), fps, say
+    self.log = labelling.LabelLog(os.path.join(workdir, "labels.jsonl"))
+    self.server = labelling.LabelServer(workdir, host=host, port=port,
+                                        log=self.log)
+    self.url = self.server.start()
+    self.say(f"label the query pairs at {self.url}")
+    self.curve_path = os.path.join(workdir, "labelling", "curve.png")
+
+  def label(self, session: int, pairs: dict, info: dict,
+            should_stop: Callable[[], bool] = lambda: False):
+    """Labels of one session's pairs.
+
+    Args:
+      session: the session's number (0 for the run's first).
+      pairs: numpy arrays by :data:`PAIR_FIELDS`, P pairs. If the session's
+        ``pairs.npz`` exists (a relaunch) its pairs are used instead.
+      info: shown on the page (labels left, the reward model's accuracy).
+      should_stop: polled while waiting; True raises
+        :class:`LabellingInterrupted` (the labels given so far are kept).
+
+    Returns:
+      ``(pairs, label (P,) float32, valid (P,) bool)``: the pairs labelled
+      (from ``pairs.npz`` on a relaunch), and the labels; skipped pairs are
+      not valid.
+    """
+    from mrn_jax import labelling
+    path = os.path.join(session_dir(self.workdir, session), "pairs.npz")
+    if os.path.exists(path):
+      pairs = load_pairs(path)
+    else:
+      save_pairs(path, pairs)
+    num_pairs = len(pairs["obs0"])
+    if write_curve(self.workdir, self.curve_path):
+      self.server.set_curve(self.curve_path)
+    self.server.open_session(session, num_pairs, info)
+    render = threading.Thread(target=self._render, daemon=True,
+                              args=(session, pairs), name="render-pairs")
+    render.start()
+    self.say(f"session {session}: {num_pairs} pairs to label at {self.url}")
+    start = time.monotonic()
+    while True:
+      values = self.server.wait_for_labels(session, timeout=0.5)
+      if values is not None:
+        break
+      if should_stop():
+        raise LabellingInterrupted(f"stopped while waiting for the labels "
+                                   f"of session {session}")
+    render.join()
+    label = np.array([0.0 if values[i] is None else values[i]
+                      for i in range(num_pairs)], np.float32)
+    valid = np.array([values[i] is not None for i in range(num_pairs)])
+    self.say(f"session {session}: {int(valid.sum())} labels, "
+             f"{num_pairs - int(valid.sum())} skipped, in "
+             f"{time.monotonic() - start:.0f} s")
+    del labelling
+    return pairs, label, valid
+
+  def _render(self, session: int, pairs: dict) -> None:
+    """Renders each pair (unless its videos exist) and publishes it."""
+    from mrn_jax import labelling, render
+    width, height = self.size
+    for i in range(len(pairs["obs0"])):
+      paths = labelling.pair_video_paths(self.workdir, session, i)
+      if not all(os.path.exists(p) for p in paths):
+        render.segment_pair_videos(
+            self.task, pairs["qpos0"][i], pairs["qpos1"][i],
+            os.path.dirname(paths[0]), os.path.basename(paths[0])[:-6],
+            self.fps, width=width, height=height)
+      self.server.add_pair(session, i, *paths)
+
+  def close(self) -> None:
+    self.server.close()

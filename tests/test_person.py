@@ -1,0 +1,109 @@
+"""A person as the teacher: the session cut at the labels, the recorded
+physics positions, and the config checks (no browser here; see
+tests/test_label_browser.py and tests/test_person_run.py)."""
+
+import jax
+import numpy as np
+import pytest
+
+from experiments.configs import mrn, pebble
+from mrn_jax import config as config_lib, reward
+
+ENVS, LENGTH, QUERIES, H, NQ = 2, 30, 6, 5, 3
+
+
+def _store(key):
+  store = reward.init_episode_store(ENVS, LENGTH, 2, 1, max_episodes=4,
+                                    qpos_size=NQ)
+  obs = jax.random.normal(key, (2 * LENGTH, ENVS, 2))
+
+  def step(s, o):  # true reward = obs[0]; qpos = (obs, obs[0] + 100)
+    qpos = jax.numpy.concatenate([o, o[:, :1] + 100.0], axis=1)
+    return reward.add_step(s, o, o[:, :1] * 0.5, o[:, 0], qpos), None
+  return jax.lax.scan(step, store, obs)[0]
+
+
+def test_person_session_with_the_oracles_labels_is_the_oracle_session():
+  """Select, label on the host, update: with the oracle's labels the state
+  equals the scripted oracle session's, leaf for leaf."""
+  key = jax.random.PRNGKey(0)
+  optimizer = reward.make_reward_optimizer()
+  store = jax.jit(_store)(key)
+  state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
+                                     depth=1)
+  prefs = reward.init_preferences(32, H, 2, 1)
+  trainer = reward.make_reward_trainer(optimizer, max_epochs=3)
+  scripted = jax.jit(reward.make_feedback_session(
+      reward.make_teacher("oracle"), trainer, feed_type=1,
+      num_queries=QUERIES, segment_length=H))
+  select, update = reward.make_person_session(
+      trainer, feed_type=1, num_queries=QUERIES, segment_length=H)
+  for first in (True, False):
+    want_state, want_prefs, want_metrics = scripted(state, prefs, store, key,
+                                                    first)
+    pairs = jax.jit(select)(state, prefs, store, key, first)
+    # the person's labels: here the oracle's, from the true rewards
+    label = (pairs.reward1.sum(-1) > pairs.reward0.sum(-1)).astype(
+        np.float32)
+    valid = np.ones(QUERIES, bool)
+    got_state, got_prefs, got_metrics = jax.jit(update)(
+        state, prefs, pairs.replace(qpos0=None, qpos1=None), label, valid,
+        key)
+    for want, got in ((want_state, got_state), (want_prefs, got_prefs)):
+      for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+        np.testing.assert_array_equal(a, b)
+    assert int(got_metrics["reward/labelled"]) == QUERIES
+    # the pairs' physics positions are the ones recorded with their obs
+    np.testing.assert_array_equal(pairs.qpos0[..., :2], pairs.obs0)
+    np.testing.assert_array_equal(pairs.qpos1[..., 2], pairs.obs1[..., 0]
+                                  + 100.0)
+
+
+def test_skipped_pairs_cost_no_budget_and_are_not_stored():
+  key = jax.random.PRNGKey(1)
+  optimizer = reward.make_reward_optimizer()
+  store = jax.jit(_store)(key)
+  state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
+                                     depth=1)
+  prefs = reward.init_preferences(32, H, 2, 1)
+  select, update = reward.make_person_session(
+      reward.make_reward_trainer(optimizer, max_epochs=2), feed_type=0,
+      num_queries=QUERIES, segment_length=H)
+  pairs = select(state, prefs, store, key, True)
+  label = np.array([0, 1, 0.5, 0, 1, 0], np.float32)
+  valid = np.array([True, False, True, False, True, True])
+  _, new_prefs, metrics = update(state, prefs, pairs, label, valid, key)
+  assert int(metrics["reward/labelled"]) == 4 == int(new_prefs.count)
+  np.testing.assert_array_equal(new_prefs.label[:4], [0, 0.5, 1, 0])
+  np.testing.assert_array_equal(new_prefs.obs0[1], pairs.obs0[2])
+
+
+def test_a_store_that_records_qpos_refuses_a_step_without_it():
+  store = reward.init_episode_store(1, 4, 2, 1, qpos_size=NQ)
+  with pytest.raises(ValueError, match="qpos"):
+    reward.add_step(store, np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1))
+  plain = reward.init_episode_store(1, 4, 2, 1)
+  assert plain.qpos is None  # nothing extra in a scripted run's state
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda c: setattr(c, "num_seeds", 2), "num_seeds"),
+    (lambda c: setattr(c.reward, "surf", True), "reward.teacher"),
+    (lambda c: setattr(c.human, "video_width", 321), "human.video_width"),
+    (lambda c: setattr(c.human, "port", 70000), "human.port"),
+    (lambda c: setattr(c, "task", "point_probe"), "reward.teacher"),
+])
+def test_person_config_checks_name_the_field(change, field):
+  config = pebble.get_config("tiny")
+  config.reward.teacher = "human"
+  config_lib.validate(config)
+  change(config)
+  with pytest.raises(config_lib.ConfigError, match=f"config.{field}"):
+    config_lib.validate(config)
+
+
+def test_unknown_teacher_lists_human():
+  config = mrn.get_config("tiny")
+  config.reward.teacher = "persn"
+  with pytest.raises(config_lib.ConfigError, match="human"):
+    config_lib.validate(config)
