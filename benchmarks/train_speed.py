@@ -5,7 +5,9 @@ Used by ``benchmarks/run.py --only train`` (SAC, PEBBLE, MRN); every method
 run: ``python benchmarks/train_speed.py --algos all [--sizes 256x2]``.
 PPO and PrefPPO run their own walker_walk configs (``ppo.py:walker_walk``,
 B-Pref's 32 envs × 500 steps per rollout, 3×256 networks), timed per
-rollout chunk, a PrefPPO session added per ``num_interact`` steps. For each network size (256×2 with
+rollout chunk, a PrefPPO session added per ``num_interact`` steps; PrefPPO
+is first driven through its unsupervised phase and first session, so its
+timed chunks are the reward-learning phase's. For each network size (256×2 with
 batch 256, and the paper's 1024×2 with batch 1024) on walker_walk, with the
 paper's N = 1000 steps between bilevel steps and a 1M-transition buffer:
 
@@ -184,6 +186,14 @@ class _OnPolicyRun:
                                                     start)
       line += f", feedback {results[f'compile_s/feedback/{self.name}']:.1f} s"
     print(f"  train {self.name:24s}: compiled: {line}", flush=True)
+    if trainer.pbrl is not None:  # past the unsupervised phase and the
+      # first session, so the timed chunks train on the learned reward
+      while int(ts.env_steps) < trainer.pbrl.unsup_end:
+        ts, _ = self.chunk(ts)
+      ts, _ = self.feedback(*trainer.pbrl.feedback_args(
+          ts, int(ts.env_steps)))
+      print(f"  train {self.name:24s}: past the unsupervised phase "
+            f"({int(ts.env_steps)} steps) and the first session", flush=True)
     self.ts, _ = jax.block_until_ready(self.chunk(ts))
 
   def time_round(self, round_index: int):
