@@ -1,0 +1,233 @@
+"""The labelling page in headless Chromium (Selenium), on real H.264 videos.
+
+``.ci/run`` installs Debian's ``chromium`` and ``chromium-driver`` when they
+are missing. ``MRN_SCREENSHOT=1`` also writes ``docs/labelling_page.png``.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+
+import imageio_ffmpeg
+import pytest
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
+from selenium.webdriver.support.ui import WebDriverWait
+
+from mrn_jax.labelling import LabelLog, LabelServer, log_path
+
+pytestmark = pytest.mark.xdist_group("label_browser")  # one Chromium
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CHROME_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu",
+                "--disable-quic", "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update", "--disable-sync",
+                "--autoplay-policy=no-user-gesture-required",
+                "--window-size=1280,900")
+SECONDS = (0.8, 1.4)  # the two segments differ in length: they must loop
+                      # together, the shorter waiting for the longer
+WAIT_S = 20
+
+
+def _ffmpeg(*args):
+  subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error",
+                  "-f", "lavfi", "-i", *args], check=True, capture_output=True)
+
+
+def _make_mp4(path, seconds, pattern):
+  """A tiny browser-playable H.264 MP4 of one of ffmpeg's test patterns."""
+  _ffmpeg(f"{pattern}=size=160x120:rate=10", "-t", str(seconds),
+          "-c:v", "libx264", "-pix_fmt", "yuv420p", path)
+  return path
+
+
+def _make_png(path):
+  """A real PNG (one frame of a test pattern) to stand for the curve."""
+  _ffmpeg("testsrc=size=320x160", "-frames:v", "1", str(path))
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+  """Segment 0 and segment 1 of every pair (two real MP4s, shared)."""
+  folder = tmp_path_factory.mktemp("videos")
+  return tuple(_make_mp4(str(folder / f"segment_{side}.mp4"), seconds,
+                         pattern)
+               for side, seconds, pattern in zip((0, 1), SECONDS,
+                                                 ("testsrc", "testsrc2")))
+
+
+@pytest.fixture(scope="module")
+def driver():
+  """One headless Chromium for the whole module."""
+  chromium = shutil.which("chromium")
+  chromedriver = shutil.which("chromedriver")
+  if not (chromium and chromedriver):
+    pytest.fail("headless Chromium is missing (chromium and chromedriver); "
+                ".ci/run installs them: apt-get install -y chromium "
+                "chromium-driver")
+  options = webdriver.ChromeOptions()
+  options.binary_location = chromium
+  for flag in CHROME_FLAGS:
+    options.add_argument(flag)
+  with tempfile.TemporaryDirectory() as profile:
+    options.add_argument(f"--user-data-dir={profile}")
+    browser = webdriver.Chrome(options=options,
+                               service=Service(chromedriver))
+    browser.set_script_timeout(WAIT_S)
+    try:
+      yield browser
+    finally:
+      browser.quit()
+
+
+def _server(workdir, num_pairs, videos, ready):
+  """A started server with session 0 open and pairs ``ready`` added."""
+  server = LabelServer(str(workdir), log=LabelLog(log_path(str(workdir))))
+  server.start()
+  server.open_session(0, num_pairs, {"labels_left": 10, "accuracy": 0.75})
+  for pair in ready:
+    server.add_pair(0, pair, *videos)
+  return server
+
+
+def _waiter(server):
+  """A thread that calls ``wait_for_labels`` and keeps what it returns."""
+  result = {}
+  thread = threading.Thread(target=lambda: result.update(
+      server.wait_for_labels(0, timeout=4 * WAIT_S)), daemon=True)
+  thread.start()
+  return thread, result
+
+
+def _until(driver, condition, what):
+  return WebDriverWait(driver, WAIT_S).until(lambda d: condition(d), what)
+
+
+def _shown_pair(driver):
+  section = driver.find_element(By.ID, "pair")
+  return None if section.get_attribute("hidden") is not None else (
+      section.get_attribute("data-pair"))
+
+
+def _wait_for_pair(driver, pair):
+  _until(driver, lambda d: _shown_pair(d) == str(pair),
+         f"the page never showed pair {pair}")
+
+
+def _press(driver, key):
+  ActionChains(driver).send_keys(key).perform()
+
+
+_SAMPLE_TIMES = """
+const done = arguments[arguments.length - 1];
+const v = [0, 1].map((i) => document.getElementById("video" + i));
+const samples = [], start = performance.now();
+(function tick() {
+  samples.push(v.map((x) => [x.readyState, x.duration, x.currentTime]));
+  if (performance.now() - start < 3200) setTimeout(tick, 20);
+  else done(samples);
+})();
+"""
+
+
+def _wraps(times):
+  """Indices where a video's currentTime jumped back (it restarted)."""
+  return [i for i in range(1, len(times)) if times[i] < times[i - 1] - 0.2]
+
+
+def _check_videos_play_in_sync(driver):
+  _until(driver, lambda d: d.execute_script(
+      "return [0, 1].every((i) => document.getElementById('video' + i)"
+      ".readyState >= 2)"), "the videos never became playable")
+  samples = driver.execute_async_script(_SAMPLE_TIMES)
+  for side, seconds in enumerate(SECONDS):
+    ready, duration, _ = samples[-1][side]
+    assert ready >= 2 and duration == pytest.approx(seconds, abs=0.15)
+    times = [s[side][2] for s in samples]
+    assert max(times) > min(times), f"video {side} is not playing"
+  wraps = [_wraps([s[side][2] for s in samples]) for side in (0, 1)]
+  assert wraps[1], "the longer video never looped"
+  assert len(wraps[0]) == len(wraps[1]), (
+      f"the videos looped apart (sample indices of restarts): {wraps}")
+  for i in wraps[1]:  # right after a restart both are near the start
+    assert abs(samples[i][0][2] - samples[i][1][2]) < 0.35, samples[i]
+
+
+def _log_labels(server):
+  return [(r["pair"], r["label"]) for r in server.log.load()]
+
+
+def test_label_a_session_by_click_key_and_skip(driver, videos, tmp_path):
+  server = _server(tmp_path, 3, videos, ready=(0, 1))
+  waiter, result = _waiter(server)
+  try:
+    driver.get(server.url)
+    _wait_for_pair(driver, 0)
+    _check_videos_play_in_sync(driver)
+    assert driver.find_element(By.ID, "accuracy").text == "75.0 %"
+    assert driver.find_element(By.ID, "labels-left").text == "10"
+    assert driver.find_element(By.ID, "remaining").text == "3 of 3"
+    if os.environ.get("MRN_SCREENSHOT") == "1":
+      driver.save_screenshot(os.path.join(ROOT, "docs", "labelling_page.png"))
+    driver.find_element(By.ID, "btn-left").click()
+    _wait_for_pair(driver, 1)
+    server.add_pair(0, 2, *videos)  # rendered while pair 1 is on screen
+    _press(driver, "d")
+    _wait_for_pair(driver, 2)
+    _press(driver, Keys.SPACE)
+    waiter.join(WAIT_S)
+    assert result == {0: 0.0, 1: 1.0, 2: None}
+    assert _log_labels(server) == [(0, "left"), (1, "right"), (2, "skip")]
+    _until(driver, lambda d: "waiting for the trainer" in
+           d.find_element(By.ID, "status").text, "no 'waiting' message")
+    assert driver.find_element(By.ID, "labels-left").text == "8"
+    _make_png(tmp_path / "curve.png")
+    server.set_curve(str(tmp_path / "curve.png"))
+    _until(driver, lambda d: d.execute_script(
+        "const i = document.getElementById('curve');"
+        "return i.complete && i.naturalWidth > 0"), "the curve never showed")
+  finally:
+    server.close()
+
+
+def test_two_tabs_on_one_pair_count_one_label(driver, videos, tmp_path):
+  server = _server(tmp_path, 2, videos, ready=(0, 1))
+  waiter, result = _waiter(server)
+  first = driver.current_window_handle
+  try:
+    driver.get(server.url)
+    _wait_for_pair(driver, 0)
+    driver.switch_to.new_window("tab")
+    second = driver.current_window_handle
+    driver.get(server.url)
+    _wait_for_pair(driver, 0)
+    driver.switch_to.window(first)
+    _press(driver, "a")  # pair 0: left, from the first tab
+    _wait_for_pair(driver, 1)
+    driver.switch_to.window(second)
+    _press(driver, "d")  # pair 0 again: 409, the tab moves on
+    _wait_for_pair(driver, 1)
+    assert driver.find_element(By.ID, "error").get_attribute("hidden")
+    _press(driver, "e")  # pair 1: equal, from the second tab
+    driver.switch_to.window(first)
+    _press(driver, "s")  # pair 1 again: 409, nothing left to show
+    _until(driver, lambda d: _shown_pair(d) is None, "the tab kept pair 1")
+    waiter.join(WAIT_S)
+    assert result == {0: 0.0, 1: 0.5}
+    assert _log_labels(server) == [(0, "left"), (1, "equal")]
+    with open(server.log.path) as f:
+      assert [json.loads(line)["pair"] for line in f] == [0, 1]
+  finally:
+    for handle in driver.window_handles:
+      if handle != first:
+        driver.switch_to.window(handle)
+        driver.close()
+    driver.switch_to.window(first)
+    server.close()
