@@ -64,7 +64,8 @@ def label_stored_pairs(server: LabelServer, workdir: str,
 
 def main(argv=None) -> int:
   """The ``mrn-label`` console script."""
-  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser = argparse.ArgumentParser(prog="mrn-label",
+                                   description=__doc__.splitlines()[0])
   parser.add_argument("--workdir", required=True, help="the run directory")
   parser.add_argument("--host", default="127.0.0.1", help="address to bind")
   parser.add_argument("--port", type=int, default=0,
