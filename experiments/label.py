@@ -21,7 +21,7 @@ import os
 import re
 import sys
 
-from mrn_jax.labelling import LabelLog, LabelServer, log_path, pair_video_paths
+from mrn_jax.human import LabelLog, LabelServer, log_path, pair_video_paths
 
 _PAIR = re.compile(r"session_(\d+)[/\\]pair_(\d+)_0\.mp4$")
 

@@ -37,7 +37,7 @@ ALGORITHMS = {
 }
 ALGOS = tuple(ALGORITHMS)
 TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
-HUMAN_TEACHER = "human"  # a person labels in a browser (mrn_jax.person)
+HUMAN_TEACHER = "human"  # a person labels in a browser (mrn_jax.human)
 
 
 class ConfigError(ValueError):
@@ -138,7 +138,7 @@ def validate(config) -> None:
     validate_ppo(config)
 
 
-def _validate_person(config) -> None:
+def _validate_human(config) -> None:
   """A person labels one run, from rendered MuJoCo segments."""
   _check(config.get("num_seeds", 1) == 1, "num_seeds",
          f"reward.teacher='human' labels one seed's queries; got num_seeds="
@@ -175,7 +175,7 @@ def _validate_pbrl(config, task_config) -> None:
          f"unknown teacher {r.teacher!r}; valid: "
          f"{', '.join(TEACHERS + (HUMAN_TEACHER,))}")
   if r.teacher == HUMAN_TEACHER:
-    _validate_person(config)
+    _validate_human(config)
   episode_length = int(task_config.episode_length)
   stored = r.segment_length + (2 * config.surf.window
                                 if algorithm(config).surf else 0)

@@ -72,12 +72,12 @@ class RewardPhases:
     r = config.reward
     self.algorithm = config_lib.algorithm(config)
     self.optimizer = reward.make_reward_optimizer(r.lr)
-    # A person labels in a browser (mrn_jax.person), or a scripted teacher.
-    self.waits_for_person = r.teacher == config_lib.HUMAN_TEACHER
-    self.person = None  # the PersonTeacher, from open() (a person only)
+    # A person labels in a browser (mrn_jax.human), or a scripted teacher.
+    self.waits_for_human = r.teacher == config_lib.HUMAN_TEACHER
+    self.human = None  # the HumanTeacher, from open() (a person only)
     self.should_stop = lambda: False
     self.before_session = lambda: None
-    self.teacher = None if self.waits_for_person else reward.make_teacher(
+    self.teacher = None if self.waits_for_human else reward.make_teacher(
         r.teacher)
     # Extra steps stored on each side of a segment (SURF's window).
     self.window = config.surf.window if self.algorithm.surf else 0
@@ -92,14 +92,14 @@ class RewardPhases:
           inv_label_ratio=s.inv_label_ratio, reward_update=s.reward_update,
           segment_length=r.segment_length, window=s.window,
           large_batch=r.large_batch, batch_size=r.batch_size)
-    elif self.waits_for_person:
-      select, self.person_update = reward.make_person_session(
+    elif self.waits_for_human:
+      select, self.human_update = reward.make_human_session(
           self._reward_trainer(), feed_type=r.feed_type,
           num_queries=r.reward_batch, segment_length=r.segment_length,
           large_batch=r.large_batch)
-      self.person_select = jax.jit(select)
-      self.person_feedback = jax.jit(trainer.placement.wrap(
-          self._person_feedback), donate_argnums=0)
+      self.human_select = jax.jit(select)
+      self.human_feedback = jax.jit(trainer.placement.wrap(
+          self._human_feedback), donate_argnums=0)
     else:
       self.session = reward.make_feedback_session(
           self.teacher, self._reward_trainer(), feed_type=r.feed_type,
@@ -150,7 +150,7 @@ class RewardPhases:
             self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
             max_episodes=r.num_episodes,
             # a person sees rendered segments: keep the physics positions
-            qpos_size=t.env.mj_model.nq if self.waits_for_person else 0),
+            qpos_size=t.env.mj_model.nq if self.waits_for_human else 0),
         entropy_stats=pebble.init_running_stats(),
         total_feedback=jnp.zeros((), jnp.int32),
         num_sessions=jnp.zeros((), jnp.int32),
@@ -214,12 +214,12 @@ class RewardPhases:
     return self._record_session(ts.replace(pbrl=pbrl), learner, prefs,
                                 metrics, first, learner_keys)
 
-  def _person_feedback(self, ts, key, first, pairs, label, valid):
+  def _human_feedback(self, ts, key, first, pairs, label, valid):
     """:meth:`_feedback` with a person's labels of the selected ``pairs``
     (the same keys, so only the labels differ from a scripted session)."""
     session_key, *learner_keys = jax.random.split(key, 3)
     pbrl = ts.pbrl
-    learner, prefs, metrics = self.person_update(
+    learner, prefs, metrics = self.human_update(
         pbrl.reward, pbrl.prefs, pairs, label, valid, session_key)
     return self._record_session(ts, learner, prefs, metrics, first,
                                 learner_keys)
@@ -275,8 +275,8 @@ class RewardPhases:
     active = self.labels_left(ts)
     if not due or not active.any():
       return ts, none
-    if self.waits_for_person:
-      ts, metrics = self._person_session(ts, step)
+    if self.waits_for_human:
+      ts, metrics = self._human_session(ts, step)
     else:
       ts, metrics = self.feedback(*self.feedback_args(ts, step))
     self.check_feedback(ts)
@@ -290,27 +290,27 @@ class RewardPhases:
     ``should_stop`` is polled while waiting for labels, ``before_session``
     called before each session (the trainer flushes metrics.csv, which the
     page's learning curve reads)."""
-    if not self.waits_for_person or self.person is not None:
+    if not self.waits_for_human or self.human is not None:
       return
-    from mrn_jax import person
+    from mrn_jax.human import teacher
     h = self.config.human
-    self.person = person.PersonTeacher(
+    self.human = teacher.HumanTeacher(
         workdir, self.config.task, host=h.host, port=h.port,
         width=h.video_width, height=h.video_height, fps=h.fps)
     self.should_stop, self.before_session = should_stop, before_session
 
   def close(self) -> None:
-    if self.person is not None:
-      self.person.close()
-      self.person = None
+    if self.human is not None:
+      self.human.close()
+      self.human = None
 
-  def _person_session(self, ts, step: int):
+  def _human_session(self, ts, step: int):
     """A session labelled by a person: select (compiled), render, serve and
     wait on the host, then train (compiled). The budget caps the pairs
     shown; pairs are padded to ``reward_batch`` so one program serves every
     session."""
     import numpy as np
-    if self.person is None:
+    if self.human is None:
       raise RuntimeError("reward.teacher='human' needs the label server: "
                          "call open(workdir) first (mrn_jax.train.train "
                          "does)")
@@ -318,18 +318,18 @@ class RewardPhases:
     _, key, first = self.feedback_args(ts, step)
     pbrl = ts.pbrl
     session_key, _, _ = jax.random.split(key, 3)
-    selected = self.person_select(pbrl.reward, pbrl.prefs, pbrl.episodes,
+    selected = self.human_select(pbrl.reward, pbrl.prefs, pbrl.episodes,
                                   session_key, first)
     budget_left = cfg.reward.max_feedback - int(pbrl.total_feedback)
     shown = min(cfg.reward.reward_batch, budget_left)
-    from mrn_jax import person
+    from mrn_jax.human import teacher
     pairs = {f: np.asarray(getattr(selected, f))[:shown]
-             for f in person.PAIR_FIELDS}
+             for f in teacher.PAIR_FIELDS}
     info = {"step": step, "labels_left": budget_left,
             "accuracy": float(pbrl.accuracy),
             "labelled_pairs": int(pbrl.prefs.count)}
     self.before_session()
-    pairs, label, valid = self.person.label(
+    pairs, label, valid = self.human.label(
         int(pbrl.num_sessions), pairs, info, self.should_stop)
     pad = cfg.reward.reward_batch - len(label)
     padded = lambda x: np.concatenate([x, np.zeros((pad,) + x.shape[1:],
@@ -337,5 +337,5 @@ class RewardPhases:
     batch = reward.SegmentPairs(**{f: padded(pairs[f])
                                    for f in ("obs0", "action0", "reward0",
                                              "obs1", "action1", "reward1")})
-    return self.person_feedback(ts, key, first, batch, padded(label),
+    return self.human_feedback(ts, key, first, batch, padded(label),
                                 padded(valid))

@@ -39,7 +39,7 @@ import optax
 from mrn_jax import config as config_lib
 from mrn_jax import devices as devices_lib, envs, evaluation, replay
 from mrn_jax import seeds as seeds_lib
-from mrn_jax.person import LabellingInterrupted
+from mrn_jax.human.teacher import LabellingInterrupted
 from mrn_jax.rl import sac as sac_lib
 
 NUM_RECENT_RETURNS = 10  # training episodes averaged for the teacher's margin
@@ -478,7 +478,7 @@ def _chunk_kind(config, step: int) -> str:
 def _feedback_watch(trainer, watchdog, step: int):
   """The watchdog's deadline on a feedback session; none while a person
   labels (that takes as long as it takes)."""
-  if trainer.pbrl.waits_for_person:
+  if trainer.pbrl.waits_for_human:
     return contextlib.nullcontext()
   return watchdog.watch("feedback", step, f"feedback session at step {step}")
 
@@ -491,7 +491,7 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
   if (trainer.pbrl is not None and step < config.num_train_steps
-      and not trainer.pbrl.waits_for_person):  # a person's: two programs
+      and not trainer.pbrl.waits_for_human):  # a person's: two programs
     programs.append(("feedback session", "feedback", trainer.pbrl,
                      trainer.pbrl.feedback_args(ts, 0)))
   names = ", ".join(p[0] for p in programs)

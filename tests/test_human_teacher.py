@@ -23,7 +23,7 @@ def _store(key):
   return jax.lax.scan(step, store, obs)[0]
 
 
-def test_person_session_with_the_oracles_labels_is_the_oracle_session():
+def test_human_session_with_the_oracles_labels_is_the_oracle_session():
   """Select, label on the host, update: with the oracle's labels the state
   equals the scripted oracle session's, leaf for leaf."""
   key = jax.random.PRNGKey(0)
@@ -36,7 +36,7 @@ def test_person_session_with_the_oracles_labels_is_the_oracle_session():
   scripted = jax.jit(reward.make_feedback_session(
       reward.make_teacher("oracle"), trainer, feed_type=1,
       num_queries=QUERIES, segment_length=H))
-  select, update = reward.make_person_session(
+  select, update = reward.make_human_session(
       trainer, feed_type=1, num_queries=QUERIES, segment_length=H)
   for first in (True, False):
     want_state, want_prefs, want_metrics = scripted(state, prefs, store, key,
@@ -66,7 +66,7 @@ def test_skipped_pairs_cost_no_budget_and_are_not_stored():
   state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
                                      depth=1)
   prefs = reward.init_preferences(32, H, 2, 1)
-  select, update = reward.make_person_session(
+  select, update = reward.make_human_session(
       reward.make_reward_trainer(optimizer, max_epochs=2), feed_type=0,
       num_queries=QUERIES, segment_length=H)
   pairs = select(state, prefs, store, key, True)

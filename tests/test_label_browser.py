@@ -20,7 +20,7 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support.ui import WebDriverWait
 
-from mrn_jax.labelling import LabelLog, LabelServer, log_path
+from mrn_jax.human import LabelLog, LabelServer, log_path
 
 pytestmark = pytest.mark.xdist_group("label_browser")  # one Chromium
 

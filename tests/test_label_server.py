@@ -9,9 +9,9 @@ import urllib.request
 import pytest
 
 from experiments import label as label_cli
-from mrn_jax.labelling import (DuplicateLabel, LabelLog, LabelServer,
+from mrn_jax.human import (DuplicateLabel, LabelLog, LabelServer,
                                log_path, pair_video_paths)
-from mrn_jax.labelling.ranges import Unsatisfiable, byte_range
+from mrn_jax.human.ranges import Unsatisfiable, byte_range
 
 TOKEN = "test-token-1234"
 VIDEO_BYTES = bytes(range(256)) * 8  # any bytes will do without a browser

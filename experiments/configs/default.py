@@ -62,7 +62,7 @@ def get_config():
   c.reward.dataset_capacity = 0  # preference pairs kept; 0 means max_feedback
   c.reward.surf = False  # train the reward with SURF (the surf section) on any PbRL algo, e.g. MRN
 
-  c.human = config_dict.ConfigDict()  # reward.teacher='human': the labelling page (mrn_jax.person)
+  c.human = config_dict.ConfigDict()  # reward.teacher='human': the labelling page (mrn_jax.human)
   c.human.host = "127.0.0.1"  # address the label server binds (the page's URL carries a per-run token)
   c.human.port = 0  # its port; 0 picks a free one (the URL is printed)
   c.human.video_width = 320  # rendered segment width in pixels (even)

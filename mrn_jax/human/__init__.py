@@ -5,10 +5,10 @@ its videos are rendered, and waits for the labels; ``mrn-label`` serves a run
 directory's stored pairs offline.
 """
 
-from mrn_jax.labelling.labels import (LABEL_VALUES, DuplicateLabel, LabelLog,
+from mrn_jax.human.labels import (LABEL_VALUES, DuplicateLabel, LabelLog,
                                       LabelLogError, log_path,
                                       pair_video_paths)
-from mrn_jax.labelling.server import LabelServer
+from mrn_jax.human.server import LabelServer
 
 __all__ = ["LABEL_VALUES", "DuplicateLabel", "LabelLog", "LabelLogError",
            "LabelServer", "log_path", "pair_video_paths"]

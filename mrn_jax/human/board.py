@@ -12,7 +12,7 @@ import os
 import threading
 import time
 
-from mrn_jax.labelling.labels import LABEL_VALUES, DuplicateLabel, LabelLog
+from mrn_jax.human.labels import LABEL_VALUES, DuplicateLabel, LabelLog
 
 
 class LabelRejected(Exception):

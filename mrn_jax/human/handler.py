@@ -16,8 +16,8 @@ from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler
 from urllib.parse import parse_qs, urlsplit
 
-from mrn_jax.labelling.board import LabelBoard, LabelRejected
-from mrn_jax.labelling.ranges import Unsatisfiable, byte_range, copy_range
+from mrn_jax.human.board import LabelBoard, LabelRejected
+from mrn_jax.human.ranges import Unsatisfiable, byte_range, copy_range
 
 STATIC_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)),
                           "static")

@@ -18,9 +18,9 @@ import secrets
 import threading
 from http.server import ThreadingHTTPServer
 
-from mrn_jax.labelling.board import LabelBoard
-from mrn_jax.labelling.handler import LabelHandler
-from mrn_jax.labelling.labels import LabelLog, log_path
+from mrn_jax.human.board import LabelBoard
+from mrn_jax.human.handler import LabelHandler
+from mrn_jax.human.labels import LabelLog, log_path
 
 _TOKEN = re.compile(r"^[A-Za-z0-9_-]{8,}$")
 

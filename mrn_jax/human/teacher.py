@@ -1,13 +1,13 @@
-"""A person as the teacher (``reward.teacher = "human"``): the host side.
+"""The ``human`` teacher (``reward.teacher = "human"``): the host side.
 
 At a feedback session the trainer selects the query pairs in its compiled
-program (:func:`mrn_jax.reward.make_person_session`) and hands them to
-:meth:`PersonTeacher.label`, which
+program (:func:`mrn_jax.reward.make_human_session`) and hands them to
+:meth:`HumanTeacher.label`, which
 
 1. keeps them in ``<workdir>/labelling/session_<k>/pairs.npz`` (a relaunch
    shows the same pairs again, and ``mrn-label`` can label them offline);
 2. renders each pair to two MP4s in a background thread and publishes each
-   pair to the label server (:mod:`mrn_jax.labelling`) as soon as it is
+   pair to the label server (:class:`mrn_jax.human.LabelServer`) as soon as it is
    rendered, so the person labels the first pairs while the rest render;
 3. waits until every pair has a label (left, right, equal) or was skipped.
 
@@ -28,6 +28,9 @@ from typing import Callable
 
 import numpy as np
 
+from mrn_jax.human import labels
+from mrn_jax.human.server import LabelServer
+
 PAIR_FIELDS = ("obs0", "action0", "reward0", "qpos0", "obs1", "action1",
                "reward1", "qpos1")
 
@@ -37,7 +40,8 @@ class LabellingInterrupted(Exception):
 
 
 def session_dir(workdir: str, session: int) -> str:
-  return os.path.join(workdir, "labelling", f"session_{session:03d}")
+  """Where a session's pairs and videos live (``labels.pair_video_paths``)."""
+  return os.path.dirname(labels.pair_video_paths(workdir, session, 0)[0])
 
 
 def save_pairs(path: str, pairs: dict) -> None:
@@ -86,7 +90,7 @@ def write_curve(workdir: str, path: str, metric: str = "eval/episode_return"
   return True
 
 
-class PersonTeacher:
+class HumanTeacher:
   """Serves query pairs to a person in a browser and returns the labels.
 
   Args:
@@ -100,14 +104,11 @@ class PersonTeacher:
   def __init__(self, workdir: str, task: str, *, host: str = "127.0.0.1",
                port: int = 0, width: int = 320, height: int = 240,
                fps: int = 20, say: Callable[[str], None] = print):
-    from mrn_jax import labelling
     self.workdir, self.task = workdir, task
     self.size, self.fps, self.say = (width, height), fps, say
-    self.log = labelling.LabelLog(os.path.join(workdir, "labels.jsonl"))
-    self.server = labelling.LabelServer(workdir, host=host, port=port,
-                                        log=self.log)
-    self.url = self.server.start()
-    self.say(f"label the query pairs at {self.url}")
+    self.log = labels.LabelLog(labels.log_path(workdir))
+    self.server = LabelServer(workdir, host=host, port=port, log=self.log)
+    self.url = self.server.start()  # prints the URL, with its token
     self.curve_path = os.path.join(workdir, "labelling", "curve.png")
 
   def label(self, session: int, pairs: dict, info: dict,
@@ -127,7 +128,6 @@ class PersonTeacher:
       (from ``pairs.npz`` on a relaunch), and the labels; skipped pairs are
       not valid.
     """
-    from mrn_jax import labelling
     path = os.path.join(session_dir(self.workdir, session), "pairs.npz")
     if os.path.exists(path):
       pairs = load_pairs(path)
@@ -143,9 +143,11 @@ class PersonTeacher:
     self.say(f"session {session}: {num_pairs} pairs to label at {self.url}")
     start = time.monotonic()
     while True:
-      values = self.server.wait_for_labels(session, timeout=0.5)
-      if values is not None:
+      try:
+        values = self.server.wait_for_labels(session, timeout=0.5)
         break
+      except TimeoutError:
+        pass
       if should_stop():
         raise LabellingInterrupted(f"stopped while waiting for the labels "
                                    f"of session {session}")
@@ -156,15 +158,14 @@ class PersonTeacher:
     self.say(f"session {session}: {int(valid.sum())} labels, "
              f"{num_pairs - int(valid.sum())} skipped, in "
              f"{time.monotonic() - start:.0f} s")
-    del labelling
     return pairs, label, valid
 
   def _render(self, session: int, pairs: dict) -> None:
     """Renders each pair (unless its videos exist) and publishes it."""
-    from mrn_jax import labelling, render
+    from mrn_jax import render
     width, height = self.size
     for i in range(len(pairs["obs0"])):
-      paths = labelling.pair_video_paths(self.workdir, session, i)
+      paths = labels.pair_video_paths(self.workdir, session, i)
       if not all(os.path.exists(p) for p in paths):
         render.segment_pair_videos(
             self.task, pairs["qpos0"][i], pairs["qpos1"][i],

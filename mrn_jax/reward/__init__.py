@@ -40,7 +40,7 @@ from mrn_jax.reward.rune import rune_beta
 from mrn_jax.reward.rune import rune_reward
 from mrn_jax.reward.session import make_feedback_session
 from mrn_jax.reward.session import make_surf_feedback_session
-from mrn_jax.reward.session import make_person_session
+from mrn_jax.reward.session import make_human_session
 from mrn_jax.reward.surf import central
 from mrn_jax.reward.surf import make_surf_trainer
 from mrn_jax.reward.surf import surf_iterations
@@ -59,7 +59,7 @@ __all__ = [
     "TEACHERS", "Teacher", "TeacherThresholds", "make_teacher",
     "segment_margin",
     "make_reward_trainer",
-    "make_feedback_session", "make_person_session",
+    "make_feedback_session", "make_human_session",
     "make_surf_feedback_session",
     "rune_beta", "rune_reward",
     "central", "make_surf_trainer", "surf_iterations",

@@ -57,7 +57,7 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
   return session
 
 
-def make_person_session(trainer: RewardTrainer, *, feed_type: int,
+def make_human_session(trainer: RewardTrainer, *, feed_type: int,
                         num_queries: int, segment_length: int = 50,
                         large_batch: int = 10):
   """:func:`make_feedback_session` cut where a person labels: the selection
