@@ -34,18 +34,14 @@ class Rollout(NamedTuple):
   scenes: list
 
 
-def _scene_of(info) -> dict:
-  scene = {}
-  if "body_pos" in info:
-    scene["body_pos"] = np.asarray(info["body_pos"])
-  if "target_pos" in info:
-    scene["goal"] = np.asarray(info["target_pos"])
-  return scene
+# ``State.info`` fields that place an episode's scene -> :func:`frames`'
+# keyword arguments (Meta-world's moving body and goal).
+SCENE_FIELDS = {"body_pos": "body_pos", "target_pos": "goal"}
 
 
 @functools.lru_cache(maxsize=8)
 def _episode_fn(env, policy_fn: Callable, episode_length: int):
-  """A jitted ``(params, key) -> (reset info, qpos, returns, success)``."""
+  """A jitted ``(params, key) -> (scene, qpos, returns, success)``."""
 
   def episode(params, key):
     state = env.reset(key)
@@ -64,7 +60,9 @@ def _episode_fn(env, policy_fn: Callable, episode_length: int):
     _, trace = jax.lax.scan(step, (state, zero, zero + 1.0, zero), None,
                             length=episode_length)
     qpos, returns, success = trace
-    return state.info, qpos, returns, success if has_success else None
+    scene = {name: state.info[field] for field, name in SCENE_FIELDS.items()
+             if field in state.info}
+    return scene, qpos, returns, success if has_success else None
 
   return jax.jit(episode)
 
@@ -91,7 +89,8 @@ def rollout(env, policy_fn: Callable, params, key, episodes: int,
   success = None if out[0][3] is None else np.stack([o[3] for o in out])
   return Rollout(qpos=np.stack([o[1] for o in out]),
                  returns=np.stack([o[2] for o in out]), success=success,
-                 scenes=[_scene_of(o[0]) for o in out])
+                 scenes=[{k: np.asarray(v) for k, v in o[0].items()}
+                         for o in out])
 
 
 def policy_episodes(env, policy_fn: Callable, params, key, episodes: int,

@@ -16,6 +16,7 @@ import dataclasses
 import functools
 import importlib
 import os
+import threading
 from typing import Iterator
 
 import mujoco
@@ -116,20 +117,32 @@ def camera_for(task: str, model: mujoco.MjModel):
   return camera if isinstance(camera, str) else camera.make(model)
 
 
+@functools.lru_cache(maxsize=None)
+def _task_model(task: str) -> tuple[mujoco.MjModel, str | None]:
+  """The task's ``mj_model`` and the name of the body its episodes move
+  (Meta-world's ``MOVABLE_BODY``, else ``None``)."""
+  env = envs.make(task)
+  return env.mj_model, getattr(env.unwrapped, "MOVABLE_BODY", None)
+
+
 class _Scene:
-  """One task's model copy, data, renderer and camera at one frame size."""
+  """One task's model copy, data, renderer and camera at one frame size.
+
+  A lock makes each frame's (body position, forward, render) atomic, so
+  threads may share a cached scene.
+  """
 
   def __init__(self, task: str, width: int, height: int):
-    env = envs.make(task)
-    self.model = copy.copy(env.mj_model)  # its vis/body_pos are changed
-    self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
+    model, movable = _task_model(task)
+    self.model = copy.copy(model)  # its offscreen size and body_pos change
+    self.model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
     self.model.vis.global_.offheight = max(height,
-                                           self.model.vis.global_.offheight)
+                                           model.vis.global_.offheight)
     self.data = mujoco.MjData(self.model)
-    movable = getattr(env.unwrapped, "MOVABLE_BODY", None)
     self.movable_body = None if movable is None else self.model.body(movable).id
     self.default_body_pos = self.model.body_pos.copy()
     self.camera = camera_for(task, self.model)
+    self.lock = threading.Lock()
     _use_gl_setting()
     try:
       self.renderer = mujoco.Renderer(self.model, height, width)
@@ -139,20 +152,20 @@ class _Scene:
           f"cannot create an off-screen OpenGL context (MUJOCO_GL={backend!r}:"
           f" {type(e).__name__}: {e}); {INSTALL_HINT}") from e
 
-  def set_body_pos(self, body_pos) -> None:
-    self.model.body_pos[:] = self.default_body_pos
-    if body_pos is not None:
-      if self.movable_body is None:
-        raise ValueError("body_pos given for a task that moves no body")
-      self.model.body_pos[self.movable_body] = np.asarray(body_pos)
-
-  def render(self, qpos: np.ndarray, goal=None) -> np.ndarray:
-    self.data.qpos[:] = qpos
-    mujoco.mj_forward(self.model, self.data)
-    self.renderer.update_scene(self.data, camera=self.camera)
-    if goal is not None:
-      _add_sphere(self.renderer.scene, goal)
-    return self.renderer.render()
+  def render(self, qpos: np.ndarray, body_pos=None, goal=None) -> np.ndarray:
+    """One frame of ``qpos`` (the moving body at ``body_pos``, if given)."""
+    if body_pos is not None and self.movable_body is None:
+      raise ValueError("body_pos given for a task that moves no body")
+    with self.lock:
+      self.model.body_pos[:] = self.default_body_pos
+      if body_pos is not None:
+        self.model.body_pos[self.movable_body] = np.asarray(body_pos)
+      self.data.qpos[:] = qpos
+      mujoco.mj_forward(self.model, self.data)
+      self.renderer.update_scene(self.data, camera=self.camera)
+      if goal is not None:
+        _add_sphere(self.renderer.scene, goal)
+      return self.renderer.render()
 
 
 def _add_sphere(scene: mujoco.MjvScene, pos) -> None:
@@ -184,8 +197,7 @@ def iter_frames(task: str, qpos: np.ndarray, *, width: int = DEFAULT_WIDTH,
     raise ValueError(f"qpos has {qpos.shape[1]} columns; {task} has nq="
                      f"{scene.model.nq}")
   for q in qpos:
-    scene.set_body_pos(body_pos)  # the cached scene may be shared
-    yield scene.render(q, goal)
+    yield scene.render(q, body_pos, goal)
 
 
 def frames(task: str, qpos: np.ndarray, *, width: int = DEFAULT_WIDTH,

@@ -39,7 +39,7 @@ def annotate_frame(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
     draw.text((x, y), line, fill=(255, 255, 255), font=font,
               stroke_width=max(1, size // 10), stroke_fill=(0, 0, 0))
     y += size + max(1, size // 5)
-  return np.asarray(image)
+  return np.array(image)
 
 
 def annotate(frames: np.ndarray, lines) -> np.ndarray:
