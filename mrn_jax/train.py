@@ -558,6 +558,10 @@ def train(config, workdir: str, *, progress_bar=None,
   stop = _StopSignals().__enter__()  # a signal while compiling waits too
   try:
     complete = restored is not None and step == config.num_train_steps
+    if trainer.pbrl is not None and not complete:  # a person's label server,
+      # first, so its URL is printed before the minutes of compiling
+      trainer.pbrl.open(workdir, should_stop=lambda: stop.received is not None,
+                        before_session=lambda: log is not None and log.flush())
     if not complete:
       _compile(trainer, ts, step, watchdog)
     log = logger_lib.RunLogger(
@@ -565,9 +569,6 @@ def train(config, workdir: str, *, progress_bar=None,
         resume_step=step if restored is not None else None,
         seeds=trainer.seeds)
     watchdog.on_fire.append(log.flush)
-    if trainer.pbrl is not None and not complete:  # a person's label server
-      trainer.pbrl.open(workdir, should_stop=lambda: stop.received is not None,
-                        before_session=log.flush)
     last = log.last_rows()
     if complete:
       _say(f"the run in {workdir} is complete ({step} steps)")

@@ -231,3 +231,108 @@ def test_two_tabs_on_one_pair_count_one_label(driver, videos, tmp_path):
         driver.close()
     driver.switch_to.window(first)
     server.close()
+
+
+def _label_shown_pairs(driver, actions):
+  """Labels pairs 0, 1, ... of the open session with ``actions`` (a key, or
+  ``("click", button id)``), each once the page shows it."""
+  for pair, action in enumerate(actions):
+    _wait_for_pair(driver, pair)
+    if isinstance(action, tuple):
+      driver.find_element(By.ID, action[1]).click()
+    else:
+      _press(driver, action)
+
+
+def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
+    driver, tmp_path):
+  """reward.teacher='human' on a real run: the trainer renders its queries,
+  the page labels both sessions (clicks and keys, one skip), the labels
+  land in the preference dataset and labels.jsonl, training goes on to the
+  next session and the end; a relaunch from before the second session asks
+  nothing and ends bit-identical."""
+  import jax
+  import numpy as np
+
+  from experiments.configs import pebble
+  from mrn_jax import checkpoint, train
+
+  config = pebble.get_config("tiny")  # cheetah_run, 5 pairs per session
+  config.reward.teacher = "human"
+  config.num_train_steps = 2000  # sessions at 1000 and 1500
+  config.checkpoint_frequency = 500
+  config.progress_bar = False
+  screenshot = os.environ.get("MRN_SCREENSHOT") == "1"
+  if not screenshot:  # tiny videos; the screenshot uses the default size
+    config.human.video_width, config.human.video_height = 96, 72
+  workdir = str(tmp_path / "run")
+  outcome = {}
+
+  def run():
+    try:
+      outcome["metrics"] = train.train(config, workdir)
+    except BaseException as e:  # reported by the test below
+      outcome["error"] = e
+
+  trainer_thread = threading.Thread(target=run, daemon=True)
+  trainer_thread.start()
+  url_path = os.path.join(workdir, "labelling", "page_url.txt")
+  WebDriverWait(driver, 600).until(
+      lambda d: os.path.exists(url_path) or "error" in outcome,
+      "the run never started its label server")
+  assert "error" not in outcome, outcome
+  with open(url_path) as f:
+    driver.get(f.read().strip())
+  WebDriverWait(driver, 600).until(lambda d: _shown_pair(d) == "0",
+                                   "no pair of session 0 was shown")
+  assert driver.find_element(By.ID, "labels-left").text == "20"
+  _until(driver, lambda d: d.execute_script(
+      "return [0, 1].every((i) => document.getElementById('video' + i)"
+      ".duration > 0)"), "the rendered videos never played")
+  if screenshot:
+    driver.save_screenshot(os.path.join(ROOT, "docs", "labelling_page.png"))
+  _label_shown_pairs(driver, [("click", "btn-left"), "d", "e", Keys.SPACE,
+                              ("click", "btn-right")])
+  # Training goes on to the next session; the page shows its curve.
+  WebDriverWait(driver, 600).until(
+      lambda d: d.find_element(By.ID, "session").text.strip().endswith("1")
+      or "error" in outcome, "session 1 never came")
+  assert "error" not in outcome, outcome
+  assert driver.find_element(By.ID, "labels-left").text == "16"
+  _until(driver, lambda d: d.execute_script(
+      "const i = document.getElementById('curve');"
+      "return i.complete && i.naturalWidth > 0"), "no learning curve")
+  _label_shown_pairs(driver, ["a", "d", "a", "d", "a"])
+  trainer_thread.join(600)
+  assert not trainer_thread.is_alive() and "error" not in outcome, outcome
+  assert outcome["metrics"]["pbrl/total_feedback"] == 9  # one skip
+
+  with open(log_path(workdir)) as f:
+    records = [json.loads(line) for line in f]
+  assert [(r["session"], r["pair"], r["label"]) for r in records] == [
+      (0, 0, "left"), (0, 1, "right"), (0, 2, "equal"), (0, 3, "skip"),
+      (0, 4, "right"), (1, 0, "left"), (1, 1, "right"), (1, 2, "left"),
+      (1, 3, "right"), (1, 4, "left")]
+  template = train.Trainer(config).init_run_state()
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
+  final = ckpt.restore_latest(template)
+  prefs = final.pbrl.prefs
+  assert int(prefs.count) == 9 == int(final.pbrl.total_feedback)
+  np.testing.assert_array_equal(prefs.label[:9],
+                                [0, 1, 0.5, 1, 0, 1, 0, 1, 0])
+  # The stored pairs are the ones shown: session 0's pair 4 is dataset row 3.
+  shown = np.load(os.path.join(workdir, "labelling", "session_0",
+                               "pairs.npz"))
+  np.testing.assert_array_equal(prefs.obs0[3], shown["obs0"][4])
+
+  # A relaunch from the checkpoint before session 1 reuses its labels: it
+  # asks nothing (no page is open) and ends where the first run ended.
+  assert ckpt.steps() == [1500, 2000]
+  ckpt.manager.delete(2000)
+  train.train(config, workdir)
+  again = checkpoint.Checkpointer(
+      os.path.join(workdir, "checkpoints")).restore_latest(template)
+  for a, b in zip(jax.tree.leaves(final), jax.tree.leaves(again)):
+    np.testing.assert_array_equal(a, b)
+  with open(log_path(workdir)) as f:
+    assert len(f.readlines()) == 10

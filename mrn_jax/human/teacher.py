@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import os
+import queue
 import threading
 import time
 from typing import Callable
@@ -109,7 +110,16 @@ class HumanTeacher:
     self.log = labels.LabelLog(labels.log_path(workdir))
     self.server = LabelServer(workdir, host=host, port=port, log=self.log)
     self.url = self.server.start()  # prints the URL, with its token
+    # ... and keeps it in the run directory (a lost terminal, or a script)
+    self.url_path = os.path.join(workdir, "labelling", "page_url.txt")
+    os.makedirs(os.path.dirname(self.url_path), exist_ok=True)
+    with open(self.url_path, "w") as f:
+      f.write(self.url + "\n")
     self.curve_path = os.path.join(workdir, "labelling", "curve.png")
+    self._jobs: queue.Queue = queue.Queue()
+    self._render_thread = threading.Thread(target=self._render_jobs,
+                                           daemon=True, name="render-pairs")
+    self._render_thread.start()
 
   def label(self, session: int, pairs: dict, info: dict,
             should_stop: Callable[[], bool] = lambda: False):
@@ -137,9 +147,8 @@ class HumanTeacher:
     if write_curve(self.workdir, self.curve_path):
       self.server.set_curve(self.curve_path)
     self.server.open_session(session, num_pairs, info)
-    render = threading.Thread(target=self._render, daemon=True,
-                              args=(session, pairs), name="render-pairs")
-    render.start()
+    rendered = threading.Event()
+    self._jobs.put((session, pairs, rendered))
     self.say(f"session {session}: {num_pairs} pairs to label at {self.url}")
     start = time.monotonic()
     while True:
@@ -151,7 +160,11 @@ class HumanTeacher:
       if should_stop():
         raise LabellingInterrupted(f"stopped while waiting for the labels "
                                    f"of session {session}")
-    render.join()
+    while not rendered.is_set():  # the last pairs' videos are written
+      rendered.wait(0.5)
+      if should_stop():
+        raise LabellingInterrupted(f"stopped while rendering session "
+                                   f"{session}")
     label = np.array([0.0 if values[i] is None else values[i]
                       for i in range(num_pairs)], np.float32)
     valid = np.array([values[i] is not None for i in range(num_pairs)])
@@ -160,11 +173,29 @@ class HumanTeacher:
              f"{time.monotonic() - start:.0f} s")
     return pairs, label, valid
 
+  def _render_jobs(self) -> None:
+    """The render thread: one for the run, since a GL context stays with
+    the thread that made it current (EGL)."""
+    while True:
+      job = self._jobs.get()
+      if job is None:
+        return
+      session, pairs, rendered = job
+      try:
+        self._render(session, pairs)
+      except Exception as e:  # shown in the terminal; the page waits
+        self.say(f"rendering session {session} failed: {e!r}")
+        raise
+      finally:
+        rendered.set()
+
   def _render(self, session: int, pairs: dict) -> None:
     """Renders each pair (unless its videos exist) and publishes it."""
     from mrn_jax import render
     width, height = self.size
     for i in range(len(pairs["obs0"])):
+      if self.log.has(session, i):  # labelled before a relaunch
+        continue
       paths = labels.pair_video_paths(self.workdir, session, i)
       if not all(os.path.exists(p) for p in paths):
         render.segment_pair_videos(
@@ -174,4 +205,5 @@ class HumanTeacher:
       self.server.add_pair(session, i, *paths)
 
   def close(self) -> None:
+    self._jobs.put(None)
     self.server.close()
