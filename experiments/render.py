@@ -168,15 +168,6 @@ def restore_state(trainer, workdir: str, step: int, seed_index: int = 0):
   return seeds_lib.unstack(state, seed_index) if num_seeds > 1 else state
 
 
-def policy_of(trainer, state):
-  """``(policy_fn, params)``: the deterministic policy the trainer
-  evaluates with (SAC's mean action; PPO's on normalised observations)."""
-  params = trainer.eval_args(state, None)[0]
-  if hasattr(trainer, "sac"):
-    return trainer.sac.deterministic_action, params
-  return trainer._eval_policy, params  # pylint: disable=protected-access
-
-
 # -- the video -------------------------------------------------------------
 def render_run(workdir: str, out: str = "", *, step: int | None = None,
                episodes: int = 3, seed_index: int = 0, episode_seed: int = 0,
@@ -193,32 +184,22 @@ def render_run(workdir: str, out: str = "", *, step: int | None = None,
   step = pick_step(workdir, step)
   trainer = _trainer(config)
   state = restore_state(trainer, workdir, step, seed_index)
-  policy_fn, params = policy_of(trainer, state)
+  policy_fn, params = render.policy_of(trainer, state)
   overrides = dict(config.env_overrides)
   if episode_length:
     overrides["episode_length"] = episode_length
   env = envs.make(config.task, **overrides)
   length = int(envs.task_config(config.task, **overrides).episode_length)
   out = out or os.path.join(workdir, "videos", f"step_{step}.mp4")
-  fps = fps or 1.0 / (float(env.dt) * env.action_repeat)
   say(f"mrn-render: {config.algo} on {config.task}, step {step}, "
       f"{episodes} episodes of {length} steps -> {out}")
   start = time.perf_counter()
-  run = render.rollout(env, policy_fn, params,
-                       jax.random.PRNGKey(episode_seed), episodes, length)
-
-  def video():
-    for e in range(episodes):
-      success = None if run.success is None else run.success[e]
-      header = [f"{config.algo} {config.task} step {step}",
-                f"episode {e + 1}/{episodes}"]
-      lines = render.episode_lines(run.returns[e], success, header)
-      frames = render.iter_frames(config.task, run.qpos[e], width=width,
-                                  height=height, **run.scenes[e])
-      for frame, text in zip(frames, lines):
-        yield render.annotate_frame(frame, text)
-
-  render.write_video(video(), out, fps)
+  run, _ = render.policy_video(
+      config.task, env, policy_fn, params, out, episodes=episodes,
+      episode_length=length, header=[f"{config.algo} {config.task} step "
+                                     f"{step}"],
+      key=jax.random.PRNGKey(episode_seed), fps=fps, width=width,
+      height=height)
   finals = ", ".join(f"{r[-1]:.1f}" for r in run.returns)
   say(f"mrn-render: wrote {out} ({episodes * length} frames, returns "
       f"{finals}, {time.perf_counter() - start:.1f} s)")

@@ -12,8 +12,8 @@ Suites (:data:`SUITES`):
   SAC on walker_walk and cheetah_run with 3 seeds and one update per env
   step; PEBBLE and MRN on walker_walk and door-open with 5 seeds, 100 labels
   and one update per 4 env steps; and the methods on walker_walk (figure
-  ``walker_methods``): SAC at PEBBLE's update rate, SURF, RUNE and PrefPPO
-  with 3 seeds and 100 labels beside the PEBBLE and MRN cells.
+  ``walker_methods``): SURF, RUNE and PrefPPO with 3 seeds and 100 labels
+  beside the SAC (4× PEBBLE's updates), PEBBLE and MRN walker cells.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
@@ -137,11 +137,12 @@ def cpu_cells() -> list[Cell]:
   steps scaled to 100k), with one update per 4 env steps so the grid fits
   a 2-core CPU in under 3 hours; then the other methods on walker_walk
   with 100 labels, 3 seeds (figure ``walker_methods``, which also shows the
-  walker PEBBLE and MRN cells)."""
+  walker SAC, PEBBLE and MRN cells)."""
   one_update_per_env_step = (("updates_per_step", 4),)  # 4 envs
   one_update_per_4_env_steps = (("updates_per_step", 1),)
   cells = [Cell("cpu", "sac", task, f"{task}_cpu", 3,
-                overrides=one_update_per_env_step)
+                overrides=one_update_per_env_step,
+                also_in=("walker_methods",) if task == "walker_walk" else ())
            for task in ("walker_walk", "cheetah_run")]
   cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
                  overrides=one_update_per_4_env_steps,
@@ -152,10 +153,7 @@ def cpu_cells() -> list[Cell]:
                  overrides=one_update_per_4_env_steps)
             for algo in ("surf", "rune")]
   cells += [Cell("walker_methods", "prefppo", "walker_walk",
-                 "walker_walk_cpu", 3, overrides=PREFPPO_CPU),
-            Cell("walker_methods", "sac", "walker_walk", "walker_walk_cpu", 3,
-                 overrides=one_update_per_4_env_steps,
-                 variant="one_update_per_4_env_steps")]
+                 "walker_walk_cpu", 3, overrides=PREFPPO_CPU)]
   return cells
 
 

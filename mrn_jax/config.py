@@ -115,6 +115,14 @@ def validate(config) -> None:
          config.checkpoint_frequency % config.log_frequency == 0,
          "checkpoint_frequency",
          "must be 0 or a non-negative multiple of log_frequency")
+  video_frequency = config.get("video_frequency", 0)
+  _check(isinstance(video_frequency, int) and video_frequency >= 0 and
+         video_frequency % config.log_frequency == 0, "video_frequency",
+         "must be 0 (no videos) or a non-negative multiple of log_frequency")
+  if video_frequency:
+    _check(registry.get_spec(config.task).family != "probe",
+           "video_frequency", f"{config.task!r} is a probe: nothing to render")
+    _positive_int(config, "video_episodes")
   for field in ("watchdog_factor", "watchdog_min_s"):
     value = config.get(field, 1.0)  # configs without it get the default
     _check(isinstance(value, (int, float)) and not isinstance(value, bool)

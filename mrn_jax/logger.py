@@ -224,6 +224,23 @@ class RunLogger:
     self.bar.set_postfix(postfix, refresh=False)
     self.bar.update(steps)
 
+  def add_video(self, step: int, tag: str, frames, fps: float) -> None:
+    """An animated GIF of ``frames`` (N, H, W, 3) uint8 in the first
+    seed's TensorBoard events (TensorBoard's Images tab plays it)."""
+    from PIL import Image  # matplotlib's dependency
+    from tensorboardX.proto.summary_pb2 import Summary
+    images = [Image.fromarray(f) for f in frames]
+    out = io.BytesIO()
+    images[0].save(out, format="GIF", save_all=True,
+                   append_images=images[1:], loop=0,
+                   duration=max(int(1000 / fps), 20))
+    height, width = frames.shape[1:3]
+    image = Summary.Image(height=height, width=width, colorspace=3,
+                          encoded_image_string=out.getvalue())
+    writer = self.tb[self.seeds[0]]
+    writer._get_file_writer().add_summary(  # pylint: disable=protected-access
+        Summary(value=[Summary.Value(tag=tag, image=image)]), step)
+
   def flush(self) -> None:
     for writer in self.tb.values():
       writer.flush()

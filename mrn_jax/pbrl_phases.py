@@ -112,6 +112,15 @@ class RewardPhases:
     self.feedback = jax.jit(trainer.placement.wrap(feedback),
                             donate_argnums=0)
 
+  def _render_size(self) -> int:
+    """Floats per step the episode store keeps for rendering (a person
+    labels), else 0."""
+    if not self.waits_for_human:
+      return 0
+    from mrn_jax import envs
+    from mrn_jax.human import teacher
+    return teacher.render_size(envs.make(self.config.task))
+
   def _reward_trainer(self):
     r = self.config.reward
     return reward.make_reward_trainer(self.optimizer,
@@ -149,8 +158,8 @@ class RewardPhases:
         episodes=reward.init_episode_store(
             self.config.num_envs, t.episode_length, t.obs_size, t.action_size,
             max_episodes=r.num_episodes,
-            # a person sees rendered segments: keep the physics positions
-            qpos_size=t.env.mj_model.nq if self.waits_for_human else 0),
+            # a person sees rendered segments: keep what rendering needs
+            render_size=self._render_size()),
         entropy_stats=pebble.init_running_stats(),
         total_feedback=jnp.zeros((), jnp.int32),
         num_sessions=jnp.zeros((), jnp.int32),
@@ -165,14 +174,15 @@ class RewardPhases:
                   env_state=None):
     """Records one env step into the episode store (the teacher reads the
     true reward; queries are drawn from the last ``num_episodes``), with
-    the physics positions of ``env_state`` (the state ``obs`` came from)
+    what rendering ``env_state`` needs (the state ``obs`` came from)
     when a person labels."""
     del done  # fixed-length episodes: the store counts steps itself
-    qpos = None
-    if pbrl.episodes.qpos is not None:
-      qpos = env_state.data.qpos
+    render = None
+    if pbrl.episodes.render_state is not None:
+      from mrn_jax.human import teacher
+      render = teacher.render_state(env_state)
     return pbrl.replace(episodes=reward.add_step(pbrl.episodes, obs, action,
-                                                 true_reward, qpos))
+                                                 true_reward, render))
 
   def chunk_metrics(self, ts) -> dict:
     return {"pbrl/total_feedback": ts.pbrl.total_feedback.astype(jnp.float32),

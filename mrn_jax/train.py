@@ -475,6 +475,29 @@ def _chunk_kind(config, step: int) -> str:
   return "chunk:update"
 
 
+def write_video(trainer, ts, workdir: str, step: int, log) -> str:
+  """``<workdir>/videos/step_<step>.mp4``: ``video_episodes`` episodes of
+  seed 0's deterministic policy, the true return (and success) on each
+  frame; a preview (every 4th frame, half size) goes to TensorBoard."""
+  from mrn_jax import render
+  config = trainer.config
+  if getattr(trainer, "video_env", None) is None:  # one env, one compile
+    trainer.video_env = envs.make(config.task, **dict(config.env_overrides))
+  state = seeds_lib.unstack(ts, 0) if trainer.num_seeds > 1 else ts
+  policy_fn, params = render.policy_of(trainer, state)
+  path = os.path.join(workdir, "videos", f"step_{step}.mp4")
+  env = trainer.video_env
+  fps = 1.0 / (float(env.dt) * env.action_repeat)
+  _, preview = render.policy_video(
+      config.task, env, policy_fn, params, path,
+      episodes=config.video_episodes, episode_length=trainer.episode_length,
+      header=[f"{config.algo} {config.task} step {step}"],
+      key=jax.random.PRNGKey(config.seed), keep_every=4)
+  if preview is not None:
+    log.add_video(step, "eval/video", preview[:, ::2, ::2], fps / 4)
+  return path
+
+
 def _feedback_watch(trainer, watchdog, step: int):
   """The watchdog's deadline on a feedback session; none while a person
   labels (that takes as long as it takes)."""
@@ -602,6 +625,10 @@ def train(config, workdir: str, *, progress_bar=None,
       if evaluated:
         with watchdog.watch("eval", step, f"evaluation at step {step}"):
           evals = trainer.run_eval(ts, step)
+      if config.get("video_frequency") and (
+          step % config.video_frequency == 0):
+        with watchdog.watch("video", step, f"video at step {step}"):
+          write_video(trainer, ts, workdir, step, log)
       for i, metrics in enumerate(per_seed):
         metrics["training/steps_per_s"] = config.log_frequency / elapsed
         metrics.update(extra[i])

@@ -14,12 +14,12 @@ ENVS, LENGTH, QUERIES, H, NQ = 2, 30, 6, 5, 3
 
 def _store(key):
   store = reward.init_episode_store(ENVS, LENGTH, 2, 1, max_episodes=4,
-                                    qpos_size=NQ)
+                                    render_size=NQ)
   obs = jax.random.normal(key, (2 * LENGTH, ENVS, 2))
 
-  def step(s, o):  # true reward = obs[0]; qpos = (obs, obs[0] + 100)
-    qpos = jax.numpy.concatenate([o, o[:, :1] + 100.0], axis=1)
-    return reward.add_step(s, o, o[:, :1] * 0.5, o[:, 0], qpos), None
+  def step(s, o):  # true reward = obs[0]; render state (obs, obs[0] + 100)
+    render = jax.numpy.concatenate([o, o[:, :1] + 100.0], axis=1)
+    return reward.add_step(s, o, o[:, :1] * 0.5, o[:, 0], render), None
   return jax.lax.scan(step, store, obs)[0]
 
 
@@ -47,16 +47,16 @@ def test_human_session_with_the_oracles_labels_is_the_oracle_session():
         np.float32)
     valid = np.ones(QUERIES, bool)
     got_state, got_prefs, got_metrics = jax.jit(update)(
-        state, prefs, pairs.replace(qpos0=None, qpos1=None), label, valid,
-        key)
+        state, prefs, pairs.replace(render_state0=None, render_state1=None),
+        label, valid, key)
     for want, got in ((want_state, got_state), (want_prefs, got_prefs)):
       for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
         np.testing.assert_array_equal(a, b)
     assert int(got_metrics["reward/labelled"]) == QUERIES
     # the pairs' physics positions are the ones recorded with their obs
-    np.testing.assert_array_equal(pairs.qpos0[..., :2], pairs.obs0)
-    np.testing.assert_array_equal(pairs.qpos1[..., 2], pairs.obs1[..., 0]
-                                  + 100.0)
+    np.testing.assert_array_equal(pairs.render_state0[..., :2], pairs.obs0)
+    np.testing.assert_array_equal(pairs.render_state1[..., 2],
+                                  pairs.obs1[..., 0] + 100.0)
 
 
 def test_skipped_pairs_cost_no_budget_and_are_not_stored():
@@ -78,12 +78,12 @@ def test_skipped_pairs_cost_no_budget_and_are_not_stored():
   np.testing.assert_array_equal(new_prefs.obs0[1], pairs.obs0[2])
 
 
-def test_a_store_that_records_qpos_refuses_a_step_without_it():
-  store = reward.init_episode_store(1, 4, 2, 1, qpos_size=NQ)
-  with pytest.raises(ValueError, match="qpos"):
+def test_a_store_that_records_render_states_refuses_a_step_without_one():
+  store = reward.init_episode_store(1, 4, 2, 1, render_size=NQ)
+  with pytest.raises(ValueError, match="render_state"):
     reward.add_step(store, np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1))
   plain = reward.init_episode_store(1, 4, 2, 1)
-  assert plain.qpos is None  # nothing extra in a scripted run's state
+  assert plain.render_state is None  # nothing extra in a scripted run's state
 
 
 @pytest.mark.parametrize("change, field", [
@@ -107,3 +107,24 @@ def test_unknown_teacher_lists_human():
   config.reward.teacher = "persn"
   with pytest.raises(config_lib.ConfigError, match="human"):
     config_lib.validate(config)
+
+
+def test_a_metaworld_render_state_carries_qpos_and_the_episodes_scene():
+  """Meta-world moves a body and a goal per episode (info, not qpos): the
+  stored render state splits back into both, as rendering needs them."""
+  from mrn_jax import envs
+  from mrn_jax.human import teacher
+  env = envs.make("button-press", 2)
+  state = jax.jit(env.reset)(jax.random.PRNGKey(3))
+  rows = np.asarray(teacher.render_state(state))
+  single = envs.make("button-press")
+  assert rows.shape == (2, teacher.render_size(single))
+  sizes = teacher.scene_sizes(single)
+  assert set(sizes) == {"body_pos", "target_pos"}
+  for i in range(2):
+    qpos, scene = teacher.split_render_state(rows[i][None], single.mj_model.nq,
+                                             sizes)
+    np.testing.assert_array_equal(qpos[0], state.data.qpos[i])
+    np.testing.assert_array_equal(scene["body_pos"], state.info["body_pos"][i])
+    np.testing.assert_array_equal(scene["goal"], state.info["target_pos"][i])
+  assert not np.allclose(rows[0], rows[1])  # two episodes, two scenes

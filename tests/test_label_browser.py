@@ -233,6 +233,27 @@ def test_two_tabs_on_one_pair_count_one_label(driver, videos, tmp_path):
     server.close()
 
 
+def _image_summaries(tb_dir):
+  """``(tag, step)`` of every image summary in a TensorBoard event dir
+  (TFRecord framing: length, its CRC, the Event, its CRC)."""
+  import glob
+  import struct
+
+  from tensorboardX.proto import event_pb2
+  found = []
+  for path in glob.glob(os.path.join(tb_dir, "events.out.tfevents*")):
+    with open(path, "rb") as f:
+      data = f.read()
+    i = 0
+    while i + 12 <= len(data):
+      (n,) = struct.unpack("<Q", data[i:i + 8])
+      event = event_pb2.Event.FromString(data[i + 12:i + 12 + n])
+      i += 12 + n + 4
+      found += [(v.tag, event.step) for v in event.summary.value
+                if v.HasField("image")]
+  return found
+
+
 def _label_shown_pairs(driver, actions):
   """Labels pairs 0, 1, ... of the open session with ``actions`` (a key, or
   ``("click", button id)``), each once the page shows it."""
@@ -261,6 +282,7 @@ def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
   config.reward.teacher = "human"
   config.num_train_steps = 2000  # sessions at 1000 and 1500
   config.checkpoint_frequency = 500
+  config.video_frequency = 2000  # and a video of the policy at the end
   config.progress_bar = False
   screenshot = os.environ.get("MRN_SCREENSHOT") == "1"
   if not screenshot:  # tiny videos; the screenshot uses the default size
@@ -313,6 +335,10 @@ def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
       (0, 0, "left"), (0, 1, "right"), (0, 2, "equal"), (0, 3, "skip"),
       (0, 4, "right"), (1, 0, "left"), (1, 1, "right"), (1, 2, "left"),
       (1, 3, "right"), (1, 4, "left")]
+  from mrn_jax import render
+  video = render.video_info(os.path.join(workdir, "videos", "step_2000.mp4"))
+  assert video["codec"] == "h264" and video["frames"] == 250  # 1 episode
+  assert ("eval/video", 2000) in _image_summaries(os.path.join(workdir, "tb"))
   template = train.Trainer(config).init_run_state()
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   final = ckpt.restore_latest(template)

@@ -215,3 +215,19 @@ def test_an_older_config_json_gets_the_new_fields_defaults(tmp_path):
   config = render_cli.load_config(str(tmp_path))
   assert config.num_seeds == 1 and config.sac.hidden_dim == 16
   assert config.env_overrides.episode_length == EPISODE_LENGTH
+
+
+def test_video_frequency_is_checked_by_name():
+  from experiments.configs import sac
+  from mrn_jax import config as config_lib
+  config = sac.get_config("tiny")
+  config.video_frequency = config.log_frequency * 2
+  config_lib.validate(config)
+  for bad in (-config.log_frequency, config.log_frequency + 1):
+    config.video_frequency = bad
+    with pytest.raises(config_lib.ConfigError, match="config.video_frequency"):
+      config_lib.validate(config)
+  probe = sac.get_config("probe")
+  probe.video_frequency = probe.log_frequency
+  with pytest.raises(config_lib.ConfigError, match="probe"):
+    config_lib.validate(probe)

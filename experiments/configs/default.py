@@ -23,6 +23,8 @@ def get_config():
   c.updates_per_step = 1  # SAC updates per vectorised env step
   c.eval_frequency = 10_000  # env steps between evaluations
   c.num_eval_episodes = 10  # parallel deterministic evaluation episodes
+  c.video_frequency = 0  # env steps between videos of the deterministic policy (<workdir>/videos/step_<N>.mp4 and TensorBoard); 0: none
+  c.video_episodes = 1  # episodes per video (seed 0's policy)
   c.log_frequency = 1000  # env steps per jitted chunk and per log row
   c.checkpoint_frequency = 10_000  # env steps between checkpoints (resume after a crash); 0: only at the end
   c.progress_bar = True  # show a tqdm bar with steps/s and the last evaluation

@@ -27,13 +27,53 @@ import threading
 import time
 from typing import Callable
 
+import jax
 import numpy as np
 
 from mrn_jax.human import labels
 from mrn_jax.human.server import LabelServer
 
-PAIR_FIELDS = ("obs0", "action0", "reward0", "qpos0", "obs1", "action1",
-               "reward1", "qpos1")
+PAIR_FIELDS = ("obs0", "action0", "reward0", "render_state0", "obs1",
+               "action1", "reward1", "render_state1")
+# State.info fields that place a Meta-world episode's scene, in the order
+# they follow qpos in a render state (mrn_jax.render's SCENE_FIELDS).
+SCENE_INFO = ("body_pos", "target_pos")
+
+
+def render_state(env_state):
+  """What rendering a batch of env states needs, one flat row per env:
+  qpos, then each :data:`SCENE_INFO` field the state has (pure, jittable).
+  """
+  qpos = env_state.data.qpos
+  parts = [qpos] + [env_state.info[f].reshape(qpos.shape[0], -1)
+                    for f in SCENE_INFO if f in env_state.info]
+  return jax.numpy.concatenate(parts, axis=-1)
+
+
+def scene_sizes(env) -> dict:
+  """Sizes of the :data:`SCENE_INFO` fields an unbatched ``env`` has."""
+  state = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+  return {f: int(np.prod(state.info[f].shape)) for f in SCENE_INFO
+          if f in state.info}
+
+
+def render_size(env) -> int:
+  """Length of a :func:`render_state` row of ``env``."""
+  return int(env.mj_model.nq) + sum(scene_sizes(env).values())
+
+
+def split_render_state(rows: np.ndarray, nq: int, sizes: dict):
+  """``(H, k)`` render states -> ``(qpos (H, nq), scene)``, scene being
+  :func:`mrn_jax.render.frames`' keyword arguments from the segment's
+  first step (the scene is fixed within an episode)."""
+  from mrn_jax.render.episodes import SCENE_FIELDS
+  scene, start = {}, nq
+  for field, size in sizes.items():
+    value = rows[0, start:start + size]
+    scene[SCENE_FIELDS[field]] = value.reshape(-1, 3) if (
+        field == "body_pos" and size > 3) else value
+    start += size
+  return rows[:, :nq], scene
 
 
 class LabellingInterrupted(Exception):
@@ -105,7 +145,10 @@ class HumanTeacher:
   def __init__(self, workdir: str, task: str, *, host: str = "127.0.0.1",
                port: int = 0, width: int = 320, height: int = 240,
                fps: int = 20, say: Callable[[str], None] = print):
+    from mrn_jax import envs
     self.workdir, self.task = workdir, task
+    env = envs.make(task)
+    self.nq, self.scene_sizes = int(env.mj_model.nq), scene_sizes(env)
     self.size, self.fps, self.say = (width, height), fps, say
     self.log = labels.LabelLog(labels.log_path(workdir))
     self.server = LabelServer(workdir, host=host, port=port, log=self.log)
@@ -198,8 +241,11 @@ class HumanTeacher:
         continue
       paths = labels.pair_video_paths(self.workdir, session, i)
       if not all(os.path.exists(p) for p in paths):
+        (qpos0, scene0), (qpos1, scene1) = (
+            split_render_state(pairs[f][i], self.nq, self.scene_sizes)
+            for f in ("render_state0", "render_state1"))
         render.segment_pair_videos(
-            self.task, pairs["qpos0"][i], pairs["qpos1"][i],
+            self.task, qpos0, qpos1,
             os.path.dirname(paths[0]), os.path.basename(paths[0])[:-6],
             self.fps, width=width, height=height)
       self.server.add_pair(session, i, *paths)

@@ -5,6 +5,8 @@
   :func:`segment_pair_videos` (the two videos of a query pair).
 * :mod:`.episodes`: :func:`policy_episodes` / :func:`rollout`, the episodes
   of a policy in one env, to render.
+* :mod:`.run_video`: :func:`policy_video`, the annotated MP4 of a trainer's
+  deterministic policy (``mrn-render``, the trainer's ``video_frequency``).
 
 Off-screen GL: ``MUJOCO_GL`` defaults to ``egl`` (set here, before MuJoCo
 first reads it; if MuJoCo was imported earlier, the setting is re-read when
@@ -29,8 +31,10 @@ from mrn_jax.render.scene import (DEFAULT_HEIGHT, DEFAULT_WIDTH, RenderError,
                                   camera_for, frames, iter_frames)
 from mrn_jax.render.video import (annotate, annotate_frame,
                                   segment_pair_videos, video_info, write_video)
+from mrn_jax.render.run_video import policy_of, policy_video
 
 __all__ = ["DEFAULT_HEIGHT", "DEFAULT_WIDTH", "RenderError", "Rollout",
            "annotate", "annotate_frame", "camera_for", "episode_lines",
-           "frames", "iter_frames", "policy_episodes", "rollout",
+           "frames", "iter_frames", "policy_episodes", "policy_of",
+           "policy_video", "rollout",
            "segment_pair_videos", "video_info", "write_video"]

@@ -23,8 +23,10 @@ class EpisodeStore:
     obs: (slots, episode_length, obs_size) observation each action was taken in.
     action: (slots, episode_length, action_size).
     reward: (slots, episode_length) true reward (read only by the teacher).
-    qpos: (slots, episode_length, nq) the physics positions each action was
-      taken in, to render segments for a person; None when not recorded.
+    render_state: (slots, episode_length, k) what rendering the step each
+      action was taken in needs (``mrn_jax.human.teacher.render_state``:
+      qpos, then Meta-world's scene), for a person to see segments; None
+      when not recorded.
     write_slot: () int32, first slot of the episodes being written.
     step: () int32, time index within the episodes being written.
     num_committed: () int32, episodes ever completed.
@@ -40,7 +42,7 @@ class EpisodeStore:
   num_committed: jax.Array
   max_episodes: int = flax.struct.field(pytree_node=False)
   num_envs: int = flax.struct.field(pytree_node=False)
-  qpos: jax.Array | None = None
+  render_state: jax.Array | None = None
 
   @property
   def episode_length(self) -> int:
@@ -64,8 +66,8 @@ class SegmentPairs:
     obs0, obs1: (P, H, obs_size).
     action0, action1: (P, H, action_size).
     reward0, reward1: (P, H) true rewards (for the teacher).
-    qpos0, qpos1: (P, H, nq) physics positions (to render them), or None
-      when the store does not record them.
+    render_state0, render_state1: (P, H, k) what rendering them needs, or
+      None when the store does not record it.
   """
 
   obs0: jax.Array
@@ -74,16 +76,16 @@ class SegmentPairs:
   obs1: jax.Array
   action1: jax.Array
   reward1: jax.Array
-  qpos0: jax.Array | None = None
-  qpos1: jax.Array | None = None
+  render_state0: jax.Array | None = None
+  render_state1: jax.Array | None = None
 
 
 def init_episode_store(num_envs: int, episode_length: int, obs_size: int,
                        action_size: int, max_episodes: int = 100,
-                       qpos_size: int = 0) -> EpisodeStore:
+                       render_size: int = 0) -> EpisodeStore:
   """An empty store (memory: (max_episodes + num_envs) × episode_length ×
-  (obs_size + action_size + 1 + qpos_size) floats); ``qpos_size`` > 0 also
-  records the physics positions, for rendering."""
+  (obs_size + action_size + 1 + render_size) floats); ``render_size`` > 0
+  also records what rendering each step needs."""
   if min(num_envs, episode_length, max_episodes) < 1:
     raise ValueError("num_envs, episode_length and max_episodes must be >= 1")
   slots = max_episodes + num_envs
@@ -95,12 +97,13 @@ def init_episode_store(num_envs: int, episode_length: int, obs_size: int,
       step=jnp.zeros((), jnp.int32),
       num_committed=jnp.zeros((), jnp.int32),
       max_episodes=max_episodes, num_envs=num_envs,
-      qpos=(jnp.zeros((slots, episode_length, qpos_size)) if qpos_size
+      render_state=(jnp.zeros((slots, episode_length, render_size))
+                    if render_size
             else None))
 
 
 def add_step(store: EpisodeStore, obs: jax.Array, action: jax.Array,
-             true_reward: jax.Array, qpos: jax.Array | None = None
+             true_reward: jax.Array, render_state: jax.Array | None = None
              ) -> EpisodeStore:
   """Records one env step of every env; commits the episodes at their end.
 
@@ -109,8 +112,8 @@ def add_step(store: EpisodeStore, obs: jax.Array, action: jax.Array,
     obs: (num_envs, obs_size), the observation the action was taken in.
     action: (num_envs, action_size).
     true_reward: (num_envs,).
-    qpos: (num_envs, nq) the physics positions of ``obs``; required when the
-      store records them, ignored otherwise.
+    render_state: (num_envs, k) what rendering ``obs``'s state needs;
+      required when the store records it, ignored otherwise.
 
   Returns:
     The updated store. After ``episode_length`` calls since the last commit the
@@ -119,10 +122,12 @@ def add_step(store: EpisodeStore, obs: jax.Array, action: jax.Array,
   slots = (store.write_slot + jnp.arange(store.num_envs)) % store.num_slots
   t = store.step
   ends = t + 1 >= store.episode_length
-  if store.qpos is not None:
-    if qpos is None:
-      raise ValueError("this episode store records qpos: pass add_step(qpos=)")
-    store = store.replace(qpos=store.qpos.at[slots, t].set(qpos))
+  if store.render_state is not None:
+    if render_state is None:
+      raise ValueError("this episode store records render states: pass "
+                       "add_step(render_state=)")
+    store = store.replace(
+        render_state=store.render_state.at[slots, t].set(render_state))
   return store.replace(
       obs=store.obs.at[slots, t].set(obs),
       action=store.action.at[slots, t].set(action),
@@ -158,7 +163,8 @@ def sample_segments(store: EpisodeStore, key: jax.Array, n: int,
   Requires ``store.num_stored ≥ 1`` (otherwise the windows are empty slots).
 
   Returns:
-    (obs (n, H, d), action (n, H, a), reward (n, H), qpos (n, H, nq) or None).
+    (obs (n, H, d), action (n, H, a), reward (n, H), render_state (n, H, k)
+    or None).
   """
   if segment_length > store.episode_length:
     raise ValueError(f"segment_length {segment_length} > episode length "
@@ -170,18 +176,18 @@ def sample_segments(store: EpisodeStore, key: jax.Array, n: int,
                              store.episode_length - segment_length + 1)
   t = start[:, None] + jnp.arange(segment_length)[None, :]
   e = episode[:, None]
-  qpos = None if store.qpos is None else store.qpos[e, t]
-  return store.obs[e, t], store.action[e, t], store.reward[e, t], qpos
+  render = None if store.render_state is None else store.render_state[e, t]
+  return store.obs[e, t], store.action[e, t], store.reward[e, t], render
 
 
 def sample_segment_pairs(store: EpisodeStore, key: jax.Array, n: int,
                          segment_length: int) -> SegmentPairs:
   """``n`` pairs of independent random windows (B-Pref ``get_queries``)."""
   key0, key1 = jax.random.split(key)
-  obs0, action0, reward0, qpos0 = sample_segments(store, key0, n,
-                                                  segment_length)
-  obs1, action1, reward1, qpos1 = sample_segments(store, key1, n,
-                                                  segment_length)
+  obs0, action0, reward0, render0 = sample_segments(store, key0, n,
+                                                     segment_length)
+  obs1, action1, reward1, render1 = sample_segments(store, key1, n,
+                                                     segment_length)
   return SegmentPairs(obs0=obs0, action0=action0, reward0=reward0,
                       obs1=obs1, action1=action1, reward1=reward1,
-                      qpos0=qpos0, qpos1=qpos1)
+                      render_state0=render0, render_state1=render1)
