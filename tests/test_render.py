@@ -231,3 +231,17 @@ def test_video_frequency_is_checked_by_name():
   probe.video_frequency = probe.log_frequency
   with pytest.raises(config_lib.ConfigError, match="probe"):
     config_lib.validate(probe)
+
+
+def test_a_task_renders_from_one_thread_then_another():
+  """An EGL context stays current in the thread that made it: a second
+  thread (the trainer's, then the main one's) gets its own scene."""
+  import threading
+  qpos = np.zeros((1, envs.make("cheetah_run").mj_model.nq))
+  out = {}
+  thread = threading.Thread(target=lambda: out.update(
+      first=render.frames("cheetah_run", qpos, width=32, height=24)))
+  thread.start()
+  thread.join()
+  second = render.frames("cheetah_run", qpos, width=32, height=24)
+  np.testing.assert_array_equal(out["first"], second)

@@ -128,8 +128,8 @@ def _task_model(task: str) -> tuple[mujoco.MjModel, str | None]:
 class _Scene:
   """One task's model copy, data, renderer and camera at one frame size.
 
-  A lock makes each frame's (body position, forward, render) atomic, so
-  threads may share a cached scene.
+  A lock makes each frame's (body position, forward, render) atomic; each
+  thread renders through its own scene (:func:`_scene`).
   """
 
   def __init__(self, task: str, width: int, height: int):
@@ -180,8 +180,16 @@ def _add_sphere(scene: mujoco.MjvScene, pos) -> None:
 
 
 @functools.lru_cache(maxsize=16)
-def _scene(task: str, width: int, height: int) -> _Scene:
+def _thread_scene(task: str, width: int, height: int, thread: int) -> _Scene:
+  del thread  # part of the cache key only
   return _Scene(envs.registry.resolve_name(task), width, height)
+
+
+def _scene(task: str, width: int, height: int) -> _Scene:
+  """The calling thread's scene: an EGL context, once made current in a
+  thread, cannot be made current in another (EGL_BAD_ACCESS), so each
+  thread that renders gets its own (a trainer thread, then the main one)."""
+  return _thread_scene(task, width, height, threading.get_ident())
 
 
 def iter_frames(task: str, qpos: np.ndarray, *, width: int = DEFAULT_WIDTH,

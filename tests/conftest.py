@@ -1,0 +1,27 @@
+"""One persistent XLA compilation cache for the whole test run.
+
+Most of the suite's time is XLA compiling MJX programs, and many tests (in
+several files, in both xdist workers, and a run relaunched within a test)
+compile the same ones. The controller makes one temporary cache directory
+and the workers inherit it through ``MRN_TEST_XLA_CACHE``; a program that
+took at least half a second to compile is compiled once per run. Cached
+executables are the ones XLA built, so results do not change (the
+bit-identity tests still compare runs bit for bit).
+"""
+
+import os
+import tempfile
+
+import jax
+
+CACHE_ENV = "MRN_TEST_XLA_CACHE"
+
+
+def pytest_configure(config):
+  del config
+  cache = os.environ.get(CACHE_ENV)
+  if not cache:  # the controller (or a run without xdist): a fresh cache
+    cache = tempfile.mkdtemp(prefix="mrn_jax_test_xla_cache_")
+    os.environ[CACHE_ENV] = cache  # the xdist workers inherit it
+  jax.config.update("jax_compilation_cache_dir", cache)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
