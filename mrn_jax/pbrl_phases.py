@@ -273,18 +273,23 @@ class RewardPhases:
       return ts, keys[0], first
     return ts, jnp.stack(keys), first, jnp.asarray(self.labels_left(ts))
 
+  def session_due(self, step: int) -> bool:
+    """Whether the schedule has a session at ``step`` (the first at the end
+    of the unsupervised phase, then every ``num_interact`` steps), labels
+    left or not."""
+    if step < self.unsup_end:
+      return False
+    return (step - self.unsup_end) % self.config.reward.num_interact == 0
+
   def before_chunk(self, ts, step: int):
     """Runs a feedback session when one is due at ``step``; returns the new
     state and one dict of session metrics per seed (empty where none ran)."""
-    cfg = self.config
     num_seeds = self.trainer.num_seeds
-    none = [{} for _ in range(num_seeds)]
-    if step < self.unsup_end:
-      return ts, none
-    due = (step - self.unsup_end) % cfg.reward.num_interact == 0
+    if not self.session_due(step):
+      return ts, [{} for _ in range(num_seeds)]
     active = self.labels_left(ts)
-    if not due or not active.any():
-      return ts, none
+    if not active.any():
+      return ts, [{} for _ in range(num_seeds)]
     if self.waits_for_human:
       ts, metrics = self._human_session(ts, step)
     else:

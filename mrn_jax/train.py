@@ -500,8 +500,10 @@ def write_video(trainer, ts, workdir: str, step: int, log) -> str:
 
 def _feedback_watch(trainer, watchdog, step: int):
   """The watchdog's deadline on a feedback session; none while a person
-  labels (that takes as long as it takes)."""
-  if trainer.pbrl.waits_for_human:
+  labels (that takes as long as it takes), and none between sessions (those
+  calls return at once: timed, their zeros would set the sessions'
+  deadline to the floor ``watchdog_min_s``)."""
+  if trainer.pbrl.waits_for_human or not trainer.pbrl.session_due(step):
     return contextlib.nullcontext()
   return watchdog.watch("feedback", step, f"feedback session at step {step}")
 

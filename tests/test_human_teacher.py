@@ -23,15 +23,20 @@ def _store(key):
   return jax.lax.scan(step, store, obs)[0]
 
 
+def _setup(seed: int):
+  """A key, an optimizer, a filled store, a reward learner, no labels."""
+  key = jax.random.PRNGKey(seed)
+  optimizer = reward.make_reward_optimizer()
+  state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
+                                     depth=1)
+  return (key, optimizer, jax.jit(_store)(key), state,
+          reward.init_preferences(32, H, 2, 1))
+
+
 def test_human_session_with_the_oracles_labels_is_the_oracle_session():
   """Select, label on the host, update: with the oracle's labels the state
   equals the scripted oracle session's, leaf for leaf."""
-  key = jax.random.PRNGKey(0)
-  optimizer = reward.make_reward_optimizer()
-  store = jax.jit(_store)(key)
-  state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
-                                     depth=1)
-  prefs = reward.init_preferences(32, H, 2, 1)
+  key, optimizer, store, state, prefs = _setup(0)
   trainer = reward.make_reward_trainer(optimizer, max_epochs=3)
   scripted = jax.jit(reward.make_feedback_session(
       reward.make_teacher("oracle"), trainer, feed_type=1,
@@ -60,12 +65,7 @@ def test_human_session_with_the_oracles_labels_is_the_oracle_session():
 
 
 def test_skipped_pairs_cost_no_budget_and_are_not_stored():
-  key = jax.random.PRNGKey(1)
-  optimizer = reward.make_reward_optimizer()
-  store = jax.jit(_store)(key)
-  state = reward.init_reward_learner(key, 2, 1, optimizer, hidden_size=16,
-                                     depth=1)
-  prefs = reward.init_preferences(32, H, 2, 1)
+  key, optimizer, store, state, prefs = _setup(1)
   select, update = reward.make_human_session(
       reward.make_reward_trainer(optimizer, max_epochs=2), feed_type=0,
       num_queries=QUERIES, segment_length=H)

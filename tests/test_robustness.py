@@ -230,6 +230,33 @@ def test_watchdog_deadlines_follow_the_median_per_kind():
   assert not wd_lib.Watchdog("/x", factor=0, min_s=600).enabled
 
 
+def test_feedback_deadline_counts_only_the_sessions():
+  """Steps between sessions return at once; timing them filled the
+  history with zeros, so a first SURF session of 10 minutes hit the floor
+  deadline (watchdog_min_s) and the run was killed at every relaunch."""
+  import types
+  from mrn_jax import pbrl_phases
+  schedule = types.SimpleNamespace(unsup_end=1000,
+                                   config=sac.get_config("tiny"))
+  schedule.config.reward.num_interact = 500
+  pbrl = types.SimpleNamespace(
+      waits_for_human=False,
+      session_due=lambda step: pbrl_phases.RewardPhases.session_due(
+          schedule, step))
+  trainer = types.SimpleNamespace(pbrl=pbrl)
+  wd = wd_lib.Watchdog("/nonexistent", factor=20, min_s=600, exit=None)
+  try:
+    for step in range(0, 3000, 250):
+      with train._feedback_watch(trainer, wd, step):  # pylint: disable=protected-access
+        pass
+    assert len(wd.history["feedback"]) == 4  # 1000, 1500, 2000, 2500
+    assert wd.deadline("feedback") == 600
+    assert [pbrl.session_due(s) for s in (750, 1000, 1250, 1500)] == [
+        False, True, False, True]
+  finally:
+    wd.stop()
+
+
 # -- checkpoints and bad input (no compile) --------------------------------
 
 def _tree(n):
