@@ -17,7 +17,7 @@ Suites (:data:`SUITES`):
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
-``<root>/<suite>/<algo>/<task>[/labels_<n>][/<variant>]`` whose seeds train together in
+``<root>/<suite>/<algo>/<task>[/labels_<n>]`` whose seeds train together in
 one program (``num_seeds``). A cell whose checkpoint is at
 ``num_train_steps`` is skipped; one with an earlier checkpoint resumes from
 it (``mrn_jax.train.train``); so the command can be killed and relaunched.
@@ -75,14 +75,12 @@ class Cell:
   num_seeds: int
   labels: int = 0  # 0: the config's max_feedback
   overrides: tuple = ()  # ((field, value), ...) set on the config
-  variant: str = ""  # names a cell that differs from another only in overrides
   also_in: tuple = ()  # further figures that show this cell
 
   @property
   def name(self) -> str:
-    return (f"{self.algo}/{self.task}"
-            + (f"/labels_{self.labels}" if self.labels else "")
-            + (f"/{self.variant}" if self.variant else ""))
+    return f"{self.algo}/{self.task}" + (f"/labels_{self.labels}"
+                                         if self.labels else "")
 
   @property
   def figures(self) -> tuple:
@@ -266,7 +264,6 @@ def report(cells: list[Cell], root: str) -> str:
     if not os.path.exists(os.path.join(workdir, "metrics.csv")):
       continue
     label = cell.algo + (f" ({cell.labels} labels)" if cell.labels else "")
-    label += f" [{cell.variant}]" if cell.variant else ""
     row = {}
     for metric in (_metric(cell.task), "eval/q_mse_normalized"):
       runs = plot.load_runs(workdir, metric)
@@ -284,8 +281,7 @@ def report(cells: list[Cell], root: str) -> str:
     q = row.get("eval/q_mse_normalized")
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
-    algo = cell.algo + (f" ({cell.variant})" if cell.variant else "")
-    lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {algo} | "
+    lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {cell.algo} | "
                  f"{'—' if cell.algo == 'sac' else cell.labels or cell.config().reward.max_feedback} | "
                  f"{table.shape[0]} | {int(steps[-1])} | {final} | {q_text} | "
                  f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")
