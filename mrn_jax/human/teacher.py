@@ -246,7 +246,8 @@ class HumanTeacher:
             for f in ("render_state0", "render_state1"))
         render.segment_pair_videos(
             self.task, qpos0, qpos1,
-            os.path.dirname(paths[0]), os.path.basename(paths[0])[:-6],
+            os.path.dirname(paths[0]),
+            os.path.basename(paths[0]).removesuffix("_0.mp4"),  # the stem
             self.fps, width=width, height=height)
       self.server.add_pair(session, i, *paths)
 
