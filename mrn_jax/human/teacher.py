@@ -248,7 +248,8 @@ class HumanTeacher:
             self.task, qpos0, qpos1,
             os.path.dirname(paths[0]),
             os.path.basename(paths[0]).removesuffix("_0.mp4"),  # the stem
-            self.fps, width=width, height=height)
+            self.fps, width=width, height=height, scene0=scene0,
+            scene1=scene1)
       self.server.add_pair(session, i, *paths)
 
   def close(self) -> None:
