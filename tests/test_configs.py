@@ -125,3 +125,9 @@ def test_algorithm_table_rows():
   assert (surf.surf.inv_label_ratio, surf.surf.reward_update) == (100, 1000)
   hammer = _load("surf", "hammer")
   assert (hammer.surf.inv_label_ratio, hammer.surf.reward_update) == (10, 20)
+  assert (surf.surf.mu, hammer.surf.mu) == (4, 4)
+  walker_cpu, hammer_cpu = _load("surf", "walker_walk_cpu"), _load(
+      "surf", "hammer_cpu")  # the CPU size's SURF session
+  assert (walker_cpu.surf.reward_update, walker_cpu.surf.mu) == (100, 1)
+  assert (hammer_cpu.surf.reward_update, hammer_cpu.surf.mu) == (20, 1)
+  assert walker_cpu.surf.inv_label_ratio == 100

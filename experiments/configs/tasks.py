@@ -90,10 +90,28 @@ CPU_OVERRIDES = {
 }
 
 
+# SURF's session at the CPU size. The paper's walker_walk session trains
+# 1000 epochs of the labelled pairs with 4× as many unlabelled pairs per
+# minibatch; its first session (10 labels, 79 iterations over 3 seeds) ran
+# past 600 s on one core, and the tenth would run 10× as many iterations.
+# Here: at most 100 epochs per session (PEBBLE's cap is 50) and as many
+# unlabelled pairs as labelled ones per minibatch.
+CPU_SURF = dict(reward_update=100, mu=1)
+
+
+def cpu_surf(config):
+  """Sets SURF's session to :data:`CPU_SURF` (``reward_update``: at most)."""
+  config.surf.reward_update = min(config.surf.reward_update,
+                                  CPU_SURF["reward_update"])
+  config.surf.mu = CPU_SURF["mu"]
+  return config
+
+
 def cpu(config, task: str):
   """The paper's task settings at a CPU size: 256×2 networks, batch 256,
   4 envs (one update per 4 env steps), 100k steps, 100 labels spent by 55k
-  steps (a session every 5000 steps); then ``CPU_OVERRIDES[task]``."""
+  steps (a session every 5000 steps), SURF's session at :data:`CPU_SURF`;
+  then ``CPU_OVERRIDES[task]``."""
   apply(config, task)
   config.sac.hidden_dim, config.sac.hidden_depth, config.batch_size = 256, 2, 256
   config.num_envs = 4
@@ -103,6 +121,7 @@ def cpu(config, task: str):
   config.reward.max_feedback = 100
   config.reward.reward_batch = 10
   config.reward.num_interact = 5000
+  cpu_surf(config)
   for field, value in CPU_OVERRIDES.get(task, {}).items():
     setattr(config, field, value)
   return config
