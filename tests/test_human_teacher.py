@@ -8,6 +8,7 @@ import pytest
 
 from experiments.configs import mrn, pebble
 from mrn_jax import config as config_lib, reward
+from mrn_jax.human import labels as human_labels
 
 ENVS, LENGTH, QUERIES, H, NQ = 2, 30, 6, 5, 3
 
@@ -128,3 +129,48 @@ def test_a_metaworld_render_state_carries_qpos_and_the_episodes_scene():
     np.testing.assert_array_equal(scene["body_pos"], state.info["body_pos"][i])
     np.testing.assert_array_equal(scene["goal"], state.info["target_pos"][i])
   assert not np.allclose(rows[0], rows[1])  # two episodes, two scenes
+
+
+def _first_frame(path):
+  import imageio_ffmpeg
+  reader = imageio_ffmpeg.read_frames(path)
+  meta = next(reader)
+  width, height = meta["size"]
+  frame = np.frombuffer(next(reader), np.uint8).reshape(height, width, 3)
+  reader.close()
+  return frame.astype(int)
+
+
+def test_a_metaworld_pairs_videos_show_each_segments_own_scene(tmp_path):
+  """The query videos of a Meta-world pair draw each segment's episode
+  scene (moved box, goal), not the model's default one (fb640fd)."""
+  from mrn_jax import envs, render
+  from mrn_jax.human import teacher as teacher_lib
+  task, steps, size = "button-press", 3, dict(width=96, height=72)
+  state = jax.jit(envs.make(task, 2).reset)(jax.random.PRNGKey(3))
+  rows = np.asarray(teacher_lib.render_state(state))  # (2 episodes, k)
+  segments = np.repeat(rows[:, None], steps, axis=1)  # (2, H, k)
+  person = teacher_lib.HumanTeacher(str(tmp_path), task, say=lambda _: None,
+                                    **size)
+  try:
+    person.server.open_session(0, 1, {})
+    person._render(0, {"obs0": segments[:1], "render_state0": segments[:1],
+                       "render_state1": segments[1:]})
+  finally:
+    person.close()
+  single = envs.make(task)
+  for i in range(2):
+    qpos, scene = teacher_lib.split_render_state(
+        segments[i], single.mj_model.nq, teacher_lib.scene_sizes(single))
+    video = _first_frame(
+        human_labels.pair_video_paths(str(tmp_path), 0, 0)[i])
+    own = render.frames(task, qpos[:1], **scene, **size)[0]
+    default = render.frames(task, qpos[:1], **size)[0]
+    other_qpos, other_scene = teacher_lib.split_render_state(
+        segments[1 - i], single.mj_model.nq, teacher_lib.scene_sizes(single))
+    other = render.frames(task, qpos[:1], **other_scene, **size)[0]
+    for wrong in (default, other):  # where the scenes' pictures differ
+      where = np.abs(own.astype(int) - wrong).sum(-1) > 90
+      assert where.sum() > 20
+      err_own = np.abs(video - own)[where].mean()
+      assert err_own < 0.3 * np.abs(video - wrong)[where].mean()
