@@ -22,6 +22,8 @@ chunk, evaluation or feedback session stalls.
 from __future__ import annotations
 
 import contextlib
+import functools
+import json
 import math
 import os
 import signal
@@ -475,18 +477,24 @@ def _chunk_kind(config, step: int) -> str:
   return "chunk:update"
 
 
+@functools.lru_cache(maxsize=4)
+def _unbatched_env(task: str, overrides_json: str):
+  """One unbatched env per task and overrides, so every video of a run
+  reuses one compiled rollout."""
+  return envs.make(task, **json.loads(overrides_json))
+
+
 def write_video(trainer, ts, workdir: str, step: int, log) -> str:
   """``<workdir>/videos/step_<step>.mp4``: ``video_episodes`` episodes of
   seed 0's deterministic policy, the true return (and success) on each
   frame; a preview (every 4th frame, half size) goes to TensorBoard."""
   from mrn_jax import render
   config = trainer.config
-  if getattr(trainer, "video_env", None) is None:  # one env, one compile
-    trainer.video_env = envs.make(config.task, **dict(config.env_overrides))
+  env = _unbatched_env(config.task, json.dumps(
+      dict(config.env_overrides), sort_keys=True))
   state = seeds_lib.unstack(ts, 0) if trainer.num_seeds > 1 else ts
   policy_fn, params = render.policy_of(trainer, state)
   path = os.path.join(workdir, "videos", f"step_{step}.mp4")
-  env = trainer.video_env
   fps = 1.0 / (float(env.dt) * env.action_repeat)
   _, preview = render.policy_video(
       config.task, env, policy_fn, params, path,

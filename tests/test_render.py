@@ -245,3 +245,31 @@ def test_a_task_renders_from_one_thread_then_another():
   thread.join()
   second = render.frames("cheetah_run", qpos, width=32, height=24)
   np.testing.assert_array_equal(out["first"], second)
+
+
+def test_write_video_writes_the_runs_video_and_its_preview(tiny_run):
+  """``train.write_video`` (``video_frequency``): seed 0's episodes in
+  ``videos/step_<N>.mp4``, a preview to the logger, one env for the run."""
+  workdir, trainer, saved = tiny_run
+
+  class Log:
+    def __init__(self):
+      self.videos = []
+
+    def add_video(self, step, tag, frames, fps):
+      self.videos.append((step, tag, frames.shape, fps))
+
+  log, episodes = Log(), trainer.config.video_episodes
+  path = train.write_video(trainer, saved, workdir, 20, log)
+  assert path == os.path.join(workdir, "videos", "step_20.mp4")
+  assert render.video_info(path)["frames"] == episodes * EPISODE_LENGTH
+  (step, tag, shape, fps), = log.videos
+  assert (step, tag) == (20, "eval/video")
+  assert shape[0] == -(-episodes * EPISODE_LENGTH // 4)  # every 4th frame
+  assert shape[1:] == (render.DEFAULT_HEIGHT // 2, render.DEFAULT_WIDTH // 2,
+                       3)
+  assert fps == pytest.approx(1 / envs.make("cheetah_run").dt / 4)
+  hits = train._unbatched_env.cache_info().hits  # pylint: disable=protected-access
+  train.write_video(trainer, saved, workdir, 30, log)
+  assert train._unbatched_env.cache_info().hits == hits + 1  # pylint: disable=protected-access
+  assert os.path.exists(os.path.join(workdir, "videos", "step_30.mp4"))
