@@ -26,7 +26,9 @@ fixed start step (``env_steps`` is reset before each timed chunk; the
 ``meta/steps`` metric of every timed chunk is checked, so a chunk timed as
 "bilevel" really ran one and a "plain" one did not). A PbRL step also pays
 its share of the feedback sessions (one per ``num_interact`` steps), timed
-the same way and added as ``session time × N / num_interact``.
+the same way and added as ``session time × N / num_interact``. At 256×2 (the
+CPU size) SURF's session is the CPU size's too (``tasks.CPU_SURF``: 100
+epochs, ``mu`` = 1; the paper's 1000 epochs and ``mu`` = 4 stay at 1024×2).
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ SIZES = {"256x2": (256, 256, 1000, 500, 500),
 def make_config(algo: str, size: str):
   """The walker_walk config of ``algo`` at ``size`` (see :data:`SIZES`)."""
   import importlib
+  from experiments.configs import tasks
   module = importlib.import_module(f"experiments.configs.{algo}")
   hidden, batch, chunk, seed_steps, unsup_steps = SIZES[size]
   c = module.get_config("walker_walk")
@@ -62,6 +65,8 @@ def make_config(algo: str, size: str):
   c.eval_frequency = c.num_train_steps
   c.checkpoint_frequency = 0
   c.progress_bar = False
+  if size == "256x2":
+    tasks.cpu_surf(c)
   return c
 
 
