@@ -3,18 +3,17 @@
 Suites (:data:`SUITES`):
 
 * ``paper``: Figures 2–3, the nine tasks × SAC (true reward), PEBBLE, SURF,
-  RUNE, PrefPPO and MRN, 10 seeds each, the
-  paper's configs and label budgets (``<algo>.py:<task>``); Figure 4,
-  walker_walk and door-open × PEBBLE/MRN with 100/400/1000/2000 labels, 5
-  seeds.
+  RUNE, PrefPPO and MRN, 10 seeds each, the paper's configs and label
+  budgets (``<algo>.py:<task>``); Figure 4, walker_walk and door-open ×
+  PEBBLE/MRN with 100/400/1000/2000 labels, 5 seeds.
 * ``cpu``: a reduced grid for a 2-core CPU, at the CPU size
   (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps):
   SAC on walker_walk and cheetah_run with 3 seeds and one update per env
   step; PEBBLE and MRN on walker_walk and door-open with 5 seeds, 100 labels
   and one update per 4 env steps; and the methods on walker_walk (figure
   ``walker_methods``): SURF (its CPU-size session, ``tasks.CPU_SURF``), RUNE
-  and PrefPPO with 3 seeds and 100 labels
-  beside the SAC (4× PEBBLE's updates), PEBBLE and MRN walker cells.
+  and PrefPPO with 3 seeds and 100 labels beside the SAC (4× PEBBLE's
+  updates), PEBBLE and MRN walker cells.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
