@@ -52,6 +52,16 @@ def _warn(message: str) -> None:
   print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
+def _placed_like(restored, leaf):
+  """``restored`` as ``leaf`` (the template's) is typed and placed. Orbax
+  returns arrays with an empty-mesh sharding; lowered with those, a resumed
+  run's programs differ from a new run's and miss the compilation cache."""
+  sharding = getattr(leaf, "sharding", None)
+  if sharding is None or isinstance(sharding, jax.sharding.SingleDeviceSharding):
+    return jnp.asarray(np.asarray(restored), dtype=leaf.dtype)
+  return jax.device_put(jnp.asarray(restored, dtype=leaf.dtype), sharding)
+
+
 class Checkpointer:
   """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the last 2.
 
@@ -150,8 +160,7 @@ class Checkpointer:
     leaves, treedef = jax.tree.flatten(template)
     restored = [flat.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]
     return jax.tree.unflatten(
-        treedef, [jnp.asarray(r, dtype=x.dtype) for r, x in
-                  zip(restored, leaves)])
+        treedef, [_placed_like(r, x) for r, x in zip(restored, leaves)])
 
   def _move_aside(self, step: int) -> str:
     src = os.path.join(self.directory, str(step))
