@@ -35,25 +35,30 @@ from mrn_jax.human.server import LabelServer
 
 PAIR_FIELDS = ("obs0", "action0", "reward0", "render_state0", "obs1",
                "action1", "reward1", "render_state1")
-# State.info fields that place a Meta-world episode's scene, in the order
-# they follow qpos in a render state (mrn_jax.render's SCENE_FIELDS).
-SCENE_INFO = ("body_pos", "target_pos")
+def _scene_fields() -> dict:
+  """``mrn_jax.render``'s ``SCENE_FIELDS``: the State.info fields that place
+  a Meta-world episode's scene (in the order they follow qpos in a render
+  state) -> ``render.frames``' keyword arguments. Imported when used, so
+  importing this module (the trainer does) does not start the renderer's
+  package."""
+  from mrn_jax.render.episodes import SCENE_FIELDS
+  return SCENE_FIELDS
 
 
 def render_state(env_state):
   """What rendering a batch of env states needs, one flat row per env:
-  qpos, then each :data:`SCENE_INFO` field the state has (pure, jittable).
-  """
+  qpos, then each scene field (:func:`_scene_fields`) the state has (pure,
+  jittable)."""
   qpos = env_state.data.qpos
   parts = [qpos] + [env_state.info[f].reshape(qpos.shape[0], -1)
-                    for f in SCENE_INFO if f in env_state.info]
+                    for f in _scene_fields() if f in env_state.info]
   return jax.numpy.concatenate(parts, axis=-1)
 
 
 def scene_sizes(env) -> dict:
-  """Sizes of the :data:`SCENE_INFO` fields an unbatched ``env`` has."""
+  """Sizes of the scene fields an unbatched ``env`` has."""
   state = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
-  return {f: int(np.prod(state.info[f].shape)) for f in SCENE_INFO
+  return {f: int(np.prod(state.info[f].shape)) for f in _scene_fields()
           if f in state.info}
 
 
@@ -66,11 +71,10 @@ def split_render_state(rows: np.ndarray, nq: int, sizes: dict):
   """``(H, k)`` render states -> ``(qpos (H, nq), scene)``, scene being
   :func:`mrn_jax.render.frames`' keyword arguments from the segment's
   first step (the scene is fixed within an episode)."""
-  from mrn_jax.render.episodes import SCENE_FIELDS
   scene, start = {}, nq
   for field, size in sizes.items():
     value = rows[0, start:start + size]
-    scene[SCENE_FIELDS[field]] = value.reshape(-1, 3) if (
+    scene[_scene_fields()[field]] = value.reshape(-1, 3) if (
         field == "body_pos" and size > 3) else value
     start += size
   return rows[:, :nq], scene

@@ -31,10 +31,11 @@ from mrn_jax.render.scene import (DEFAULT_HEIGHT, DEFAULT_WIDTH, RenderError,
                                   camera_for, frames, iter_frames)
 from mrn_jax.render.video import (annotate, annotate_frame,
                                   segment_pair_videos, video_info, write_video)
-from mrn_jax.render.run_video import policy_of, policy_video
+from mrn_jax.render.run_video import control_fps, policy_of, policy_video
 
 __all__ = ["DEFAULT_HEIGHT", "DEFAULT_WIDTH", "RenderError", "Rollout",
-           "annotate", "annotate_frame", "camera_for", "episode_lines",
+           "annotate", "annotate_frame", "camera_for", "control_fps",
+           "episode_lines",
            "frames", "iter_frames", "policy_episodes", "policy_of",
            "policy_video", "rollout",
            "segment_pair_videos", "video_info", "write_video"]

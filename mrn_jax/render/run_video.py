@@ -28,6 +28,11 @@ def policy_of(trainer, state):
   return trainer._eval_policy, params  # pylint: disable=protected-access
 
 
+def control_fps(env) -> float:
+  """Frames per second that play ``env``'s control steps in real time."""
+  return 1.0 / (float(env.dt) * env.action_repeat)
+
+
 def policy_video(task: str, env, policy_fn, params, out: str, *,
                  episodes: int, episode_length: int, header: Sequence[str],
                  key=None, fps: float = 0.0,
@@ -54,7 +59,7 @@ def policy_video(task: str, env, policy_fn, params, out: str, *,
   key = jax.random.PRNGKey(0) if key is None else key
   run = episodes_lib.rollout(env, policy_fn, params, key, episodes,
                              episode_length)
-  fps = fps or 1.0 / (float(env.dt) * env.action_repeat)
+  fps = fps or control_fps(env)
   kept = []
 
   def frames():
