@@ -87,6 +87,8 @@ def default_config() -> config_dict.ConfigDict:
       hand_reset="precomputed",
       hand_axis_mass=(0.2, 0.2, 2.3),
       hand_damping=0.0,
+      hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
+      arm_load=scene.ARM_LOAD,  # N down on the hand: the arm's weight
       solver_iterations=4,
       solver_ls_iterations=8,
       naconmax=None,
@@ -134,6 +136,7 @@ class SawyerEnv(mjx_env.MjxEnv):
         self.task_model(),
         hand_axis_mass=tuple(self._config.hand_axis_mass),
         hand_damping=float(self._config.hand_damping),
+        weld_timeconst=float(self._config.hand_weld_timeconst),
         iterations=int(self._config.solver_iterations),
         ls_iterations=int(self._config.solver_ls_iterations))
     self._mj_model = mujoco.MjModel.from_xml_string(self._xml)
@@ -274,6 +277,7 @@ class SawyerEnv(mjx_env.MjxEnv):
         mocap_pos=hand_init, mocap_quat=jnp.asarray(scene.HAND_QUAT),
         impl=self._config.impl, naconmax=self._config.naconmax,
         njmax=self._config.njmax)
+    data = data.replace(qfrc_applied=self.arm_load_qfrc())
     data = self._reset_hand(model, data)
     data = mjx.kinematics(model, self._reset_objects(data, task_vector))
     # The objects do not move the hand, so this is the tcp right after the
@@ -286,6 +290,14 @@ class SawyerEnv(mjx_env.MjxEnv):
     metrics = dict(terms, success=jnp.zeros_like(success))
     return mjx_env.State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics,
                          info)
+
+  def arm_load_qfrc(self) -> jax.Array:
+    """``qfrc_applied``: the arm's weight (``arm_load``) down the hand_z slide.
+
+    It stays in ``data`` through every step (nothing else writes it).
+    """
+    qfrc = jnp.zeros(self._mj_model.nv, jnp.float32)
+    return qfrc.at[2].set(-float(self._config.arm_load))
 
   def _initial_hand_qpos(self):
     """qpos0 with the hand slides at ``HAND_INIT_POS``."""
@@ -301,6 +313,7 @@ class SawyerEnv(mjx_env.MjxEnv):
     d.mocap_pos[0] = self.HAND_INIT_POS
     d.mocap_quat[0] = scene.HAND_QUAT
     d.ctrl[:] = (-1.0, 1.0)
+    d.qfrc_applied[:] = np.asarray(self.arm_load_qfrc())
     n = int(self._config.hand_reset_iterations) * self.n_substeps
     mujoco.mj_step(m, d, nstep=max(n, 1)) if n else mujoco.mj_forward(m, d)
     return (jnp.asarray(d.qpos[self._hand_qpos], jnp.float32),
@@ -408,5 +421,6 @@ def settle_objects_natively(env, n_steps: int) -> np.ndarray:
   d.mocap_pos[0] = env.HAND_INIT_POS
   d.mocap_quat[0] = scene.HAND_QUAT
   d.ctrl[:] = (-1.0, 1.0)
+  d.qfrc_applied[:] = np.asarray(env.arm_load_qfrc())
   mujoco.mj_step(m, d, nstep=n_steps)
   return d.qpos.copy()

@@ -12,10 +12,10 @@ stiffness 0.5 towards springref 0.5, damping 1, armature 0.001, mass 0.01 at
   travel, past the soft joint limit; both contacts are kept.
 * ``btnbox_col``: one box over the envelope of the four buttonbox boxes
   (x +-0.12, y -0.09..0.114, z +-0.12); the hole they leave for the rod is not
-  needed because only the disc and the hand are paired with it. The hand
-  meets it through its leading-face probes (``scene.LEADING_FACE_PROBES``),
-  one contact each instead of a four-contact box-box manifold; the disc,
-  smaller than the hand's face, keeps the box-box pairs.
+  needed because only the disc and the hand are paired with it.
+
+Every hand collider meets every one of these three, from every side (the
+hand stops on the box's top and sides as on its front, as in the original).
 """
 
 import jax.numpy as jnp
@@ -47,11 +47,9 @@ _WORLDBODY = """
 
 # buttonbox_col contacts (solref 0.01, solimp 0.99 0.99 0.01); the disc's
 # stop on the box front needs them stiff, as in the original.
-# Only the hand's leading colliders are paired (the right finger sits 0.1 m
-# behind the left one along the push direction).
-_PAIRS = (scene.hand_pairs("btnGeom", scene.LEADING_HAND_GEOMS) +
+_PAIRS = (scene.all_hand_pairs(("btnGeom", "btnRod", "btnbox_col")) +
           (("btnGeom", "btnbox_col", scene.OBJECT_CONTACT),) +
-          scene.hand_pairs("btnbox_col", scene.LEADING_FACE_PROBES))
+          scene.PAD_TABLE_PAIRS)
 
 
 class ButtonPress(base.SawyerEnv):

@@ -90,11 +90,15 @@ PAD_OBJECT = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
 # Gripper base: the base's choice (``scene.BASE_OBJECT_CONTACT``, the object
 # values, since the mixed ones let the box-shaped base slide through handles).
 BASE_OBJECT = 'condim="3" ' + scene.BASE_OBJECT_CONTACT
-_PAIRS = tuple(
-    (pad, obj, PAD_OBJECT) for pad in scene.FINGER_GEOMS
-    for obj in ("handle_grip", "handle_stem", "door_plate")) + tuple(
-        (scene.HAND_BASE_GEOM, obj, BASE_OBJECT)
-        for obj in ("handle_grip", "door_plate"))
+# Every hand collider meets the door (plate, handle stem and grip) and the
+# safe's five walls, from every side.
+_DOOR_COLLIDERS = ("handle_grip", "handle_stem", "door_plate", "safe_left",
+                   "safe_right", "safe_top", "safe_bottom", "safe_back")
+_PAIRS = (tuple((pad, obj, PAD_OBJECT) for pad in scene.FINGER_GEOMS
+                for obj in _DOOR_COLLIDERS) +
+          tuple((scene.HAND_BASE_GEOM, obj, BASE_OBJECT)
+                for obj in _DOOR_COLLIDERS) +
+          scene.PAD_TABLE_PAIRS)
 
 
 class DoorOpen(base.SawyerEnv):

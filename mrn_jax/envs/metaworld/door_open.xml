@@ -6,8 +6,8 @@
        * the handle stem cylinder along y (r 0.013, half 0.047) -> capsule with
          the same ends;
        * the door plate is the original box (0.18, 0.01, 0.123).
-     The safe walls are drawn but collide with nothing (the door swings out
-     toward the robot, away from them). Inertia of door_link is the compiled
+     The safe walls collide with the hand (the door swings out toward the
+     robot, away from them, so they are not paired with the door). Inertia of door_link is the compiled
      original's. The site "handle" carries the frame MuJoCo gives the original
      mesh geom "handle" (its inertial frame), which the observation reports. -->
 <mujocoinclude>

@@ -46,14 +46,12 @@ _WORLDBODY = """
 </body>
 """
 
-# The bar meets both fingers (pulling: the left one, pushing back: the right
-# one) and the base; the front wall and the case only the leading colliders.
-# The handle's side capsules are drawn but not paired (the fingers straddle
-# the bar between them).
-_PAIRS = (
-    scene.hand_pairs("drawer_handle") +
-    scene.hand_pairs("drawer_front", (scene.LEFT_PAD_GEOM,)) +
-    scene.hand_pairs("drawercase_col", scene.LEADING_HAND_GEOMS))
+# Every hand collider meets the handle (bar and sides), the front wall and
+# the case, from every side.
+_PAIRS = (scene.all_hand_pairs(("drawer_handle", "drawer_handle_l",
+                                "drawer_handle_r", "drawer_front",
+                                "drawercase_col")) +
+          scene.PAD_TABLE_PAIRS)
 
 
 class DrawerOpen(base.SawyerEnv):

@@ -128,12 +128,23 @@ _HAMMER_TABLE = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
                  'solref="0.015 1" solimp="0.945 0.97 0.0055"')
 _HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
                 'solref="0.01 1" solimp="0.99 0.99 0.01"')
+# Every hand collider meets every hammer part, the nail and the block, from
+# every side; the hammer's handle and both head discs meet the block, and
+# both discs the nail head.
+_HAMMER_PARTS = ("HammerHandle", "HammerHead", "HammerHeadBack",
+                 "HammerHeadRound")
 _PAIRS = (
-    tuple(("HammerHandle", pad, _PAD_HAMMER) for pad in scene.FINGER_GEOMS) +
+    tuple((part, pad, _PAD_HAMMER) for part in _HAMMER_PARTS
+          for pad in scene.FINGER_GEOMS) +
+    tuple((part, scene.HAND_BASE_GEOM, _HAMMER_NAIL) for part in _HAMMER_PARTS) +
+    scene.all_hand_pairs(("block", "nail_head", "nail_shaft"), _HAMMER_NAIL) +
     tuple((part, scene.TABLE_GEOM, _HAMMER_TABLE)
           for part in ("HammerHandle", "HammerHeadRound")) +
-    (("HammerHead", "nail_head", _HAMMER_NAIL),
-     ("HammerHead", "block", _HAMMER_NAIL)))
+    tuple((part, target, _HAMMER_NAIL)
+          for part in ("HammerHead", "HammerHeadBack")
+          for target in ("nail_head", "block")) +
+    (("HammerHandle", "block", _HAMMER_NAIL),) +
+    scene.PAD_TABLE_PAIRS)
 
 
 class Hammer(base.SawyerEnv):

@@ -23,7 +23,7 @@
         <geom name="HammerHead" type="box" pos="0.16 0.056 0" size="0.038 0.016 0.038" rgba="0.65 0.65 0.65 1"/>
         <geom name="HammerHeadBack" type="box" pos="0.16 -0.056 0" size="0.038 0.016 0.038" rgba="0.65 0.65 0.65 1"/>
         <geom name="HammerHeadRound" type="capsule" pos="0.16 0 0" euler="1.5708 0 0" size="0.038 0.056" rgba="0.65 0.65 0.65 0"/>
-        <geom name="HammerHeadBar" type="box" pos="0.16 0 0" size="0.025 0.04 0.026" rgba="0.65 0.65 0.65 1"/>
+        <geom name="HammerHeadBar" type="box" pos="0.16 0 0" size="0.025 0.04 0.026" group="2" rgba="0.65 0.65 0.65 1"/>
       </body>
     </body>
     <body name="box" pos="0.24 0.85 0">

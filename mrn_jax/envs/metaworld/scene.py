@@ -5,8 +5,10 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
 
 * The arm is left out. The ``hand`` body hangs on three world-aligned slide
   joints (``hand_x/y/z``, qpos = displacement from ``HAND_ORIGIN``) and is
-  pulled to the ``mocap`` body by a ``connect`` equality with the original
-  weld's ``solref="0.02 1"``. Its orientation is fixed at the original
+  pulled to the ``mocap`` body by a ``connect`` equality (``solref``
+  time constant 0.0275 s where the original weld has 0.02: it stands for the
+  arm's lag, see :func:`compose_xml`; the arm's weight on the weld is
+  ``ARM_LOAD``, applied by the env). Its orientation is fixed at the original
   ``mocap_quat`` (1, 0, 1, 0)/sqrt(2), so the hand frame, the claws, pads and
   end-effector sites sit where the original puts them (hand local x points
   down, local y is world y, local z is world x).
@@ -20,20 +22,17 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   the window handle) is replaced by one box ``hand_base_col`` that bounds the
   mesh's vertices measured in the original scene: world offset from the hand
   (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
-* Probes: massless spheres that stand in for a hand collider's face where
-  it meets a large flat object (a window pane, the button box wall). The
-  hand cannot rotate (three slides), so a face touching a parallel face is
-  stopped by one point as well as by a box-box manifold; one sphere-box
-  contact costs MJX a quarter of a box-box pair's four contacts, and
-  contacts are what the step spends its time on. ``hand_base_probe`` and
-  ``leftpad_probe`` sit inside the +y faces (radius 0.01, front at the
-  face). Grasps and pushes of small objects keep box colliders.
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
-  the task's explicit ``<pair>`` elements. The hand is not paired with the
-  table: the mocap floor (z >= 0.05) keeps the finger tips (0.045 below the
-  hand) above it; a task whose objects rest on the table pairs them with
-  ``TABLE_GEOM`` itself (and may add ``(pad, TABLE_GEOM)`` pairs).
+  the task's explicit ``<pair>`` elements, and the list is complete: each of
+  the hand's three colliders (``HAND_GEOMS``) is paired with every object
+  collider it can reach, from every side (:func:`hand_pairs`), as every
+  geom of the original's gripper collides with every object. What cannot
+  meet is left out: the base (0.039 m and more above the hand) never comes
+  down to the table (the mocap floor, z >= 0.05, holds the hand at about
+  0.046 and up), and geoms in ``DRAWN_ONLY_GROUP`` are drawn, not
+  collided (each lies inside a collider that stands for it).
+  ``tests/test_metaworld_contacts.py`` checks this for every task.
 * Solver: Newton, 4 iterations, 8 line-search iterations, pyramidal cone
   (the original: 50 iterations, tolerance 1e-10, elliptic cone).
 
@@ -56,15 +55,9 @@ RIGHT_PAD_GEOM = "rightpad_geom"
 LEFT_PAD_GEOM = "leftpad_geom"
 FINGER_GEOMS = (RIGHT_PAD_GEOM, LEFT_PAD_GEOM)
 HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
-# The colliders that lead when the hand moves along +y (towards the objects):
-# the left finger (+y side) and the base. The right finger trails by 0.1 m.
-LEADING_HAND_GEOMS = (HAND_BASE_GEOM, LEFT_PAD_GEOM)
-# Sphere probes of the leading +y faces (base, left pad), in that order (see
-# the module docstring).
-HAND_BASE_PROBE = "hand_base_probe"
-LEFT_PAD_PROBE = "leftpad_probe"
-LEADING_FACE_PROBES = (HAND_BASE_PROBE, LEFT_PAD_PROBE)
 TABLE_GEOM = "table_top"
+# MJCF geom group of geoms that are drawn but never collide.
+DRAWN_ONLY_GROUP = 2
 
 # Contact parameters of explicit pairs, from the original's geom classes and
 # MuJoCo's mixing rule (solref/solimp averaged over the two geoms). Meta-world
@@ -77,28 +70,35 @@ TABLE_GEOM = "table_top"
 OBJECT_CONTACT = 'solref="0.01 1" solimp="0.99 0.99 0.01"'
 PAD_OBJECT_CONTACT = 'solref="0.01 1" solimp="0.97 0.99 0.01"'
 BASE_OBJECT_CONTACT = OBJECT_CONTACT
-# A probe's one contact replaces a face's four-point manifold, so its contact
-# is four times as stiff: half the time constant (stiffness ~ 1/timeconst^2;
-# 0.005 is MuJoCo's floor, twice the timestep). Pushed by the mocap 24 cm
-# ahead, the hand then stops at the same depth in a window pane as with the
-# box-box pairs (checked natively: the same hand position to 1e-8 m).
-PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.99 0.99 0.01"'
-PAD_PROBE_OBJECT_CONTACT = 'solref="0.005 1" solimp="0.97 0.99 0.01"'
 # Contact of each hand collider with an object; the pads' is the default.
-_HAND_CONTACT = {HAND_BASE_GEOM: BASE_OBJECT_CONTACT,
-                 HAND_BASE_PROBE: PROBE_OBJECT_CONTACT,
-                 LEFT_PAD_PROBE: PAD_PROBE_OBJECT_CONTACT}
+_HAND_CONTACT = {HAND_BASE_GEOM: BASE_OBJECT_CONTACT}
 
 
 def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
   """Pairs of an object geom (``*_col`` class) with the hand's colliders.
 
-  ``hand_geoms`` may name probes; the base's probe takes the base's contact
-  parameters and the pads' probes the pads', each with the probe's stiffer
-  time constant.
+  By default all three (base and both pads): the complete list a learned
+  policy needs, since it can bring any side of the hand to any object.
   """
   return tuple((geom, g, _HAND_CONTACT.get(g, PAD_OBJECT_CONTACT))
                for g in hand_geoms)
+
+
+def all_hand_pairs(geoms, contact: str | None = None
+                   ) -> tuple[tuple[str, ...], ...]:
+  """:func:`hand_pairs` of each geom in ``geoms``: every hand collider
+  against every one of them (``contact`` overrides the pair attributes)."""
+  pairs = tuple(p for g in geoms for p in hand_pairs(g))
+  if contact is None:
+    return pairs
+  return tuple((a, b, contact) for a, b, _ in pairs)
+
+
+# The pads against the table plane: the finger tips come within millimetres
+# of it when the hand is at the mocap floor, and below it when pushed down.
+PAD_TABLE_CONTACT = 'solref="0.015 1" solimp="0.925 0.97 0.0055"'
+PAD_TABLE_PAIRS = tuple((pad, TABLE_GEOM, PAD_TABLE_CONTACT)
+                        for pad in FINGER_GEOMS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +124,12 @@ def _vec(v) -> str:
   return " ".join(f"{float(x):.10g}" for x in v)
 
 
+# Downward force (N) on the hand slides standing for the arm's weight on the
+# weld: the native hand hangs 4.0-4.8 mm below its mocap wherever it holds
+# still (measured at three points of the workspace); 28 N on our weld gives
+# the same 4 mm.
+ARM_LOAD = 28.0
+
 # Mass of the hand body and of the four finger parts (claws, pads).
 HAND_BODY_MASS = 0.05
 FINGER_PART_MASS = 0.0162
@@ -132,7 +138,8 @@ MOVING_MASS = HAND_BODY_MASS + 4 * FINGER_PART_MASS
 
 def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 hand_damping: float = 0.0,
-                iterations: int = 4, ls_iterations: int = 8) -> str:
+                iterations: int = 4, ls_iterations: int = 8,
+                weld_timeconst: float = 0.0275) -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
@@ -149,6 +156,13 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       arm's joint damping, which makes the original hand lag its mocap.
     iterations: Newton solver iterations.
     ls_iterations: line-search iterations.
+    weld_timeconst: time constant (s) of the mocap-to-hand connect. The
+      original's weld has 0.02 but pulls a 7-joint arm, whose hand lags its
+      mocap further than a free hand on the same weld (full +y for 30 steps:
+      0.255 m native, 0.272 m here at 0.02). 0.0275, identified against
+      native open-loop replays of the six tasks (expert and smooth random
+      actions), puts the hand within about 6 mm of the native one after 50
+      free-space steps (``benchmarks/metaworld_reference``).
 
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
@@ -191,8 +205,6 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
-      <geom name="{HAND_BASE_PROBE}" type="sphere" pos="-0.066 0.043 -0.007"
-            size="0.01" mass="0" rgba="1 0 0 0"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
       <body name="rightclaw" pos="0 -0.05 0">
         <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
@@ -219,8 +231,6 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}"
                 friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
                 solref="0.01 1" rgba="0 1 1 0.3"/>
-          <geom name="{LEFT_PAD_PROBE}" type="sphere" pos="0 -0.004 0" size="0.01"
-                mass="0" rgba="1 0 0 0"/>
         </body>
       </body>
     </body>
@@ -230,7 +240,8 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     {pair_xml}
   </contact>
   <equality>
-    <connect body1="mocap" body2="hand" anchor="0 0 0" solref="0.02 1"/>
+    <connect body1="mocap" body2="hand" anchor="0 0 0"
+             solref="{float(weld_timeconst):.10g} 1"/>
   </equality>
   <actuator>
     <position name="r_close" joint="r_close" kp="400" ctrlrange="-1 1"/>

@@ -132,7 +132,7 @@ _PAIRS = (
     tuple(("objGeom", pad, _PUCK_PAD) for pad in scene.FINGER_GEOMS) +
     (("objGeom", scene.HAND_BASE_GEOM, _PUCK_BASE),) +
     tuple((pad, top, _PAD_TABLE) for pad in scene.FINGER_GEOMS
-          for top in _TABLE_TOP))
+          for top in _TABLE_TOP + (scene.TABLE_GEOM,)))
 
 
 class SweepInto(base.SawyerEnv):

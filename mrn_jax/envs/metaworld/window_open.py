@@ -12,13 +12,14 @@ primitives, the original's sizes):
   half (0.014, 0.012, 0.15), and ``window_post_r``: the frame's right post
   (0.216, 0, 0), half (0.015, 0.03, 0.181). In the original these two touch at
   q = 0.201, 1 mm past the slide's limit (0.2), so the limit is the stop and
-  the pair is not modelled (the stile is drawn, it does not collide);
+  the pair is not modelled; the stile lies inside the sash pane's box and is
+  drawn only (``scene.DRAWN_ONLY_GROUP``);
 * ``window_sash_panel`` and ``window_fixed_panel``: one box per pane
   (envelopes of the original's stiles, rails and glass) so the hand cannot
-  pass through the window. They meet the hand through its leading-face
-  probes (``scene.LEADING_FACE_PROBES``): one contact per probe and pane
-  instead of a four-contact box-box manifold (1.6x the env steps/s at 64
-  envs).
+  pass through the window.
+
+Every hand collider meets the handle, both panes, the posts and the rails,
+from every side.
 
 Quirk not reproduced: the original reads ``window_handle_pos_init`` from the
 site before ``mj_forward``, i.e. from the previous placement; with a frozen
@@ -56,7 +57,7 @@ _WORLDBODY = """
     <geom name="window_handle_bottom" type="capsule" pos="-0.014 -0.06 -0.045"
           euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
     <geom name="window_sash_stile" type="box" pos="-0.014 -0.013 0"
-          size="0.014 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
+          size="0.014 0.012 0.15" group="2" rgba="0.6 0.1 0.1 1" mass="0"/>
     <geom name="window_sash_panel" type="box" pos="-0.1 -0.013 0"
           size="0.1 0.012 0.15" rgba="0.7 0.8 0.9 0.4" mass="0"/>
     <site name="handleOpenStart" pos="-0.04 -0.095 0" size="0.005"
@@ -72,15 +73,10 @@ _WORLDBODY = """
 """
 
 _HANDLE_GEOMS = ("window_handle", "window_handle_top", "window_handle_bottom")
-# Only the hand's leading colliders are paired: the right finger is 0.1 m
-# further from the window than the left one.
-_LEAD = scene.LEADING_HAND_GEOMS
-_PAIRS = (
-    scene.hand_pairs("window_handle", _LEAD) +
-    scene.hand_pairs("window_handle_bottom", _LEAD) +
-    scene.hand_pairs("window_handle_top", (scene.HAND_BASE_GEOM,)) +
-    scene.hand_pairs("window_sash_panel", scene.LEADING_FACE_PROBES) +
-    scene.hand_pairs("window_fixed_panel", scene.LEADING_FACE_PROBES))
+_PAIRS = (scene.all_hand_pairs(_HANDLE_GEOMS + (
+    "window_sash_panel", "window_fixed_panel", "window_post_l",
+    "window_post_r", "window_rail_top", "window_rail_bottom")) +
+          scene.PAD_TABLE_PAIRS)
 
 
 class WindowOpen(base.SawyerEnv):

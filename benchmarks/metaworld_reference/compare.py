@@ -1,0 +1,252 @@
+"""Our MJX Meta-world tasks against native Meta-world: the three tables.
+
+Runs in the project's environment; the native side runs in the reference
+venv (``setup.sh``) through ``native.py``, called as a subprocess.
+
+  python benchmarks/metaworld_reference/compare.py replay  [--tasks ...]
+      (a) open-loop replay of recorded native trajectories (``record`` them
+      first, or use the recordings shipped in tests/data/metaworld_native).
+  python benchmarks/metaworld_reference/compare.py experts [--tasks ...]
+      (b) Meta-world's v3 experts closed-loop on 50 matched resets, goal
+      visible: return and success on each side.
+  python benchmarks/metaworld_reference/compare.py transfer --task T --workdir RUN
+      (c) the deterministic SAC policy of a run's last checkpoint on 50
+      matched resets, goal hidden, on ours and on native.
+
+Each command prints a markdown table and writes it as JSON (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import framing  # noqa: E402  pylint: disable=wrong-import-position
+import policy_export  # noqa: E402  pylint: disable=wrong-import-position
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+NATIVE = os.path.join(HERE, "native.py")
+DEFAULT_VENV = os.path.join(ROOT, ".venv-metaworld")
+RECORDINGS = os.path.join(ROOT, "tests", "data", "metaworld_native")
+TASKS = ("button-press", "window-open", "door-open", "drawer-open",
+         "sweep-into", "hammer")
+EPISODE = 500
+
+
+def native_python(venv: str) -> str:
+  python = os.path.join(venv, "bin", "python")
+  if not os.path.exists(python):
+    sys.exit(f"no reference venv at {venv}: run "
+             f"bash benchmarks/metaworld_reference/setup.sh {venv}")
+  return python
+
+
+def run_native(venv, *args):
+  subprocess.run([native_python(venv), NATIVE, *args], check=True)
+
+
+# ----- (a) open-loop replay ------------------------------------------------
+def replay_table(tasks, recordings, steps=(10, 50, 200)):
+  from mrn_jax.envs.metaworld import fidelity  # pylint: disable=import-outside-toplevel
+  rows = []
+  for task in tasks:
+    rec = np.load(os.path.join(recordings, f"{task}.npz"))
+    for kind in fidelity.ACTION_KINDS:
+      ours = fidelity.replay(task, rec["task_vectors"], rec[f"{kind}_actions"])
+      err = fidelity.errors(task, rec[f"{kind}_frames"], ours["frames"], steps)
+      native_return = rec[f"{kind}_reward"].sum(axis=1)
+      our_return = ours["reward"].sum(axis=1)
+      row = {"task": task, "actions": kind, "resets": len(rec["task_vectors"]),
+             "native_return": float(np.median(native_return)),
+             "our_return": float(np.median(our_return))}
+      for t, e in err.items():
+        for name, v in e.items():
+          row[f"{name}@{t}"] = float(np.median(v))
+          row[f"{name}@{t}_max"] = float(np.max(v))
+      rows.append(row)
+  return rows
+
+
+def print_replay(rows):
+  cols = [c for c in rows[0] if "@" in c and not c.endswith("_max")]
+  print("| task | actions | " + " | ".join(cols) +
+        " | return native | return ours |")
+  print("|" + "---|" * (len(cols) + 4))
+  for r in rows:
+    print(f"| {r['task']} | {r['actions']} | " +
+          " | ".join(f"{100 * r[c]:.2f} cm" if not c.startswith("gripper")
+                     else f"{r[c]:.3f}" for c in cols) +
+          f" | {r['native_return']:.0f} | {r['our_return']:.0f} |")
+
+
+# ----- (b) closed-loop experts ---------------------------------------------
+def matched_vectors(task, count, seed):
+  """Task vectors by the task's rule, drawn with our env's sampler."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
+  env = ENVS[task](base.default_config())
+  keys = jax.random.split(jax.random.PRNGKey(seed), count)
+  return np.asarray(jax.vmap(env.sample_task_vector)(keys), np.float64)
+
+
+def our_closed_loop(task, vectors, act, goal_observable, steps=EPISODE):
+  """Return and success of ``act(obs batch) -> actions`` on our task."""
+  import jax  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
+  config = base.default_config()
+  config.goal_observable = goal_observable
+  env = ENVS[task](config)
+  reset = jax.jit(jax.vmap(env.reset_to_task))
+  step = jax.jit(jax.vmap(env.step))
+  state = reset(jax.random.split(jax.random.PRNGKey(0), len(vectors)),
+                jnp.asarray(vectors, jnp.float32))
+  returns = np.zeros(len(vectors))
+  success = np.zeros(len(vectors))
+  for _ in range(steps):
+    action = act(np.asarray(state.obs))
+    state = step(state, jnp.asarray(action, jnp.float32))
+    returns += np.asarray(state.reward)
+    success = np.maximum(success, np.asarray(state.metrics["success"]))
+  return returns, success
+
+
+class ExpertPipe:
+  """Meta-world's expert in the reference venv, one batch of obs per call."""
+
+  def __init__(self, venv, task):
+    self.proc = subprocess.Popen([native_python(venv), NATIVE, "serve", task],
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+
+  def __call__(self, obs):
+    framing.write_array(self.proc.stdin, np.asarray(obs, np.float64))
+    return framing.read_array(self.proc.stdout)
+
+  def close(self):
+    self.proc.stdin.close()
+    self.proc.wait()
+
+
+def experts_table(tasks, venv, resets, seed):
+  rows = []
+  for task in tasks:
+    vectors = matched_vectors(task, resets, seed)
+    with tempfile.TemporaryDirectory() as tmp:
+      np.save(os.path.join(tmp, "v.npy"), vectors)
+      run_native(venv, "expert", task, os.path.join(tmp, "native.npz"),
+                 "--vectors", os.path.join(tmp, "v.npy"))
+      native = np.load(os.path.join(tmp, "native.npz"))
+      native = {k: native[k] for k in native.files}
+    pipe = ExpertPipe(venv, task)
+    try:
+      returns, success = our_closed_loop(task, vectors, pipe, True)
+    finally:
+      pipe.close()
+    rows.append({"task": task, "resets": resets,
+                 "native_return": float(np.median(native["returns"])),
+                 "our_return": float(np.median(returns)),
+                 "native_success": float(native["success"].mean()),
+                 "our_success": float(success.mean())})
+  return rows
+
+
+def print_experts(rows):
+  print("| task | return native (median) | return ours | ratio | success native"
+        " | success ours |")
+  print("|---|---|---|---|---|---|")
+  for r in rows:
+    print(f"| {r['task']} | {r['native_return']:.0f} | {r['our_return']:.0f} | "
+          f"{r['our_return'] / max(r['native_return'], 1e-9):.2f} | "
+          f"{r['native_success']:.2f} | {r['our_success']:.2f} |")
+
+
+# ----- (c) transfer of a learned policy -------------------------------------
+def transfer_table(task, workdirs, venv, resets, seed, seed_index=0):
+  vectors = matched_vectors(task, resets, seed)
+  rows = []
+  for workdir in workdirs:
+    with tempfile.TemporaryDirectory() as tmp:
+      weights = os.path.join(tmp, "policy.npz")
+      step = policy_export.save_actor(workdir, weights, seed_index)
+      np.save(os.path.join(tmp, "v.npy"), vectors)
+      run_native(venv, "transfer", task, weights,
+                 os.path.join(tmp, "native.npz"), "--vectors",
+                 os.path.join(tmp, "v.npy"))
+      native = np.load(os.path.join(tmp, "native.npz"))
+      act = policy_export.numpy_policy(weights)
+      returns, success = our_closed_loop(task, vectors, act, False)
+    rows.append({"task": task, "workdir": workdir, "seed_index": seed_index,
+                 "step": step, "resets": resets,
+                 "our_success": float(success.mean()),
+                 "native_success": float(native["success"].mean()),
+                 "our_return": float(np.mean(returns)),
+                 "native_return": float(np.mean(native["returns"]))})
+  return rows
+
+
+def print_transfer(rows):
+  print("| task | run | step | success ours | success native | ratio |"
+        " return ours | return native |")
+  print("|---|---|---|---|---|---|---|---|")
+  for r in rows:
+    ratio = r["native_success"] / r["our_success"] if r["our_success"] else float("nan")
+    print(f"| {r['task']} | {os.path.basename(r['workdir'].rstrip('/'))}"
+          f"[{r['seed_index']}] | {r['step']} | {r['our_success']:.2f} | "
+          f"{r['native_success']:.2f} | {ratio:.2f} | {r['our_return']:.0f} | "
+          f"{r['native_return']:.0f} |")
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("command", choices=("replay", "experts", "transfer"))
+  parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+  parser.add_argument("--task", help="transfer: the task of the runs")
+  parser.add_argument("--workdir", nargs="+", default=[],
+                      help="transfer: run directories (vmapped seeds: "
+                      "--seed_index picks one)")
+  parser.add_argument("--seed_index", type=int, default=None,
+                      help="transfer: one seed of a vmapped run (default: all)")
+  parser.add_argument("--recordings", default=RECORDINGS)
+  parser.add_argument("--venv", default=DEFAULT_VENV)
+  parser.add_argument("--resets", type=int, default=50)
+  parser.add_argument("--seed", type=int, default=1)
+  parser.add_argument("--out", help="write the rows as JSON here")
+  args = parser.parse_args(argv)
+  bad = [t for t in args.tasks if t not in TASKS]
+  if bad:
+    parser.error(f"unknown task(s) {bad}; choose from {list(TASKS)}")
+  start = time.time()
+  if args.command == "replay":
+    rows = replay_table(args.tasks, args.recordings)
+    print_replay(rows)
+  elif args.command == "experts":
+    rows = experts_table(args.tasks, args.venv, args.resets, args.seed)
+    print_experts(rows)
+  else:
+    if args.task not in TASKS or not args.workdir:
+      parser.error("transfer needs --task (one of the six) and --workdir")
+      rows = []
+    for workdir in args.workdir:
+      indices = ([args.seed_index] if args.seed_index is not None
+                 else range(policy_export.num_seeds(workdir)))
+      for i in indices:
+        rows += transfer_table(args.task, [workdir], args.venv, args.resets,
+                               args.seed, i)
+    print_transfer(rows)
+  print(f"({time.time() - start:.0f} s)")
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+  main()

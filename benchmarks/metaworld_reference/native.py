@@ -1,0 +1,203 @@
+"""Native Meta-world side of the reference harness (runs in its own venv).
+
+This script imports Farama ``metaworld`` 3.1.1 (which pins mujoco 3.3.0), so
+it runs in the venv that ``setup.sh`` makes, never in the project's. It talks
+to the project side (``compare.py``) through ``.npz`` files and, for the
+closed-loop expert on our tasks, through a pipe.
+
+Commands:
+  record TASK OUT.npz [--resets R] [--steps T] [--seed S]
+      R matched resets (task vectors drawn by the task's rule); for each, the
+      v3 expert's closed-loop actions and a smooth random action sequence,
+      T steps each, with the native trajectory of every sequence: hand
+      (obs[0:3]), gripper opening (obs[3]), object block (obs[4:18]), reward
+      and success, at steps 0..T.
+  expert TASK OUT.npz --vectors V.npy [--steps T]
+      The expert, closed-loop, on the given task vectors: return and success
+      of each episode (goal visible, as the experts need).
+  serve TASK
+      Reads batches of observations on stdin and writes the expert's actions
+      for each on stdout (each array framed as an 8-byte length and its
+      ``.npy`` bytes), until stdin closes.
+  transfer TASK POLICY.npz OUT.npz --vectors V.npy
+      A deterministic MLP policy (weights in POLICY.npz: ``w0, b0, w1, ...``,
+      tanh of the mean head's first ``action_size`` outputs) on the given
+      task vectors, goal hidden (the paper's setting): return and success.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+
+import numpy as np
+
+import framing
+
+warnings.filterwarnings("ignore")
+
+import metaworld  # noqa: E402
+from metaworld import policies as mw_policies  # noqa: E402
+from metaworld.env_dict import (ALL_V3_ENVIRONMENTS_GOAL_HIDDEN,  # noqa: E402
+                                ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE)
+
+EXPERTS = {
+    "button-press": mw_policies.SawyerButtonPressV3Policy,
+    "window-open": mw_policies.SawyerWindowOpenV3Policy,
+    "door-open": mw_policies.SawyerDoorOpenV3Policy,
+    "drawer-open": mw_policies.SawyerDrawerOpenV3Policy,
+    "sweep-into": mw_policies.SawyerSweepIntoV3Policy,
+    "hammer": mw_policies.SawyerHammerV3Policy,
+}
+EPISODE = 500  # max_path_length
+
+
+def make_env(task: str, goal_observable: bool = True):
+  table = (ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE if goal_observable
+           else ALL_V3_ENVIRONMENTS_GOAL_HIDDEN)
+  suffix = "goal-observable" if goal_observable else "goal-hidden"
+  return table[f"{task}-v3-{suffix}"](seed=0)
+
+
+def reset_to(env, vector) -> np.ndarray:
+  """Resets ``env`` with ``rand_vec = vector`` (Meta-world's frozen vector)."""
+  env._last_rand_vec = np.asarray(vector, np.float64)  # pylint: disable=protected-access
+  env._freeze_rand_vec = True  # pylint: disable=protected-access
+  obs, _ = env.reset()
+  return obs
+
+
+def draw_vectors(env, task: str, count: int, rng) -> np.ndarray:
+  """Task vectors by the task's own rule (sweep-into redraws near the hole)."""
+  space = env._random_reset_space  # pylint: disable=protected-access
+  out = []
+  while len(out) < count:
+    v = rng.uniform(space.low, space.high)
+    if task == "sweep-into" and np.linalg.norm(v[:2] - np.array([0.0, 0.84])) < 0.15:
+      continue
+    out.append(v)
+  return np.asarray(out)
+
+
+def smooth_random_actions(rng, steps: int) -> np.ndarray:
+  """A low-pass filtered uniform sequence in [-1, 1] (time constant ~10)."""
+  noise = rng.uniform(-1.0, 1.0, (steps, 4))
+  out = np.zeros_like(noise)
+  level = rng.uniform(-1.0, 1.0, 4)
+  for t in range(steps):
+    level = 0.9 * level + 0.1 * 3.0 * noise[t]
+    out[t] = np.clip(level, -1.0, 1.0)
+  return out.astype(np.float32)
+
+
+def rollout(env, vector, actions=None, policy=None, steps: int = 200):
+  """One episode from ``vector``: fixed ``actions`` or a closed-loop policy."""
+  obs = reset_to(env, vector)
+  obs_seq, rewards, success, taken = [obs[:18].copy()], [0.0], [0.0], []
+  for t in range(steps):
+    a = (np.clip(policy.get_action(obs), -1, 1).astype(np.float32)
+         if policy is not None else actions[t])
+    obs, r, _, _, info = env.step(a)
+    taken.append(a)
+    obs_seq.append(obs[:18].copy())
+    rewards.append(float(r))
+    success.append(float(info["success"]))
+  return (np.asarray(taken, np.float32), np.asarray(obs_seq, np.float32),
+          np.asarray(rewards, np.float32), np.asarray(success, np.float32))
+
+
+def record(task, out, resets, steps, seed):
+  env = make_env(task)
+  rng = np.random.default_rng(seed)
+  vectors = draw_vectors(env, task, resets, rng)
+  policy = EXPERTS[task]()
+  result = {"task_vectors": vectors}
+  for kind in ("expert", "random"):
+    seqs = [rollout(env, v, policy=policy if kind == "expert" else None,
+                    actions=None if kind == "expert"
+                    else smooth_random_actions(rng, steps), steps=steps)
+            for v in vectors]
+    for i, name in enumerate(("actions", "frames", "reward", "success")):
+      result[f"{kind}_{name}"] = np.stack([s[i] for s in seqs])
+  np.savez_compressed(out, **result)
+  print(f"{task}: {resets} resets x {steps} steps -> {out}", flush=True)
+
+
+def expert(task, out, vectors, steps):
+  env = make_env(task)
+  policy = EXPERTS[task]()
+  runs = [rollout(env, v, policy=policy, steps=steps) for v in vectors]
+  np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
+                      success=np.array([r[3].max() for r in runs]))
+
+
+def serve(task):
+  policy = EXPERTS[task]()
+  while (obs := framing.read_array(sys.stdin.buffer)) is not None:
+    framing.write_array(sys.stdout.buffer, np.stack([
+        np.clip(policy.get_action(o.astype(np.float64)), -1, 1)
+        for o in obs]).astype(np.float32))
+
+
+class MLPPolicy:
+  """Deterministic actor: ReLU MLP, tanh of the mean head."""
+
+  def __init__(self, path):
+    weights = np.load(path)
+    n = len([k for k in weights.files if k.startswith("w")])
+    self.layers = [(weights[f"w{i}"], weights[f"b{i}"]) for i in range(n)]
+    self.action_size = int(weights["action_size"])
+
+  def get_action(self, obs):
+    x = np.asarray(obs, np.float32)
+    for i, (w, b) in enumerate(self.layers):
+      x = x @ w + b
+      if i < len(self.layers) - 1:
+        x = np.maximum(x, 0.0)
+    return np.tanh(x[:self.action_size])
+
+
+def transfer(task, policy_path, out, vectors):
+  env = make_env(task, goal_observable=False)
+  policy = MLPPolicy(policy_path)
+  runs = [rollout(env, v, policy=policy, steps=EPISODE) for v in vectors]
+  np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
+                      success=np.array([r[3].max() for r in runs]))
+
+
+def main(argv=None):
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  sub = parser.add_subparsers(dest="command", required=True)
+  p = sub.add_parser("record")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p.add_argument("out")
+  p.add_argument("--resets", type=int, default=10)
+  p.add_argument("--steps", type=int, default=200)
+  p.add_argument("--seed", type=int, default=0)
+  p = sub.add_parser("expert")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p.add_argument("out")
+  p.add_argument("--vectors", required=True)
+  p.add_argument("--steps", type=int, default=EPISODE)
+  p = sub.add_parser("serve")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p = sub.add_parser("transfer")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p.add_argument("policy")
+  p.add_argument("out")
+  p.add_argument("--vectors", required=True)
+  args = parser.parse_args(argv)
+  if args.command == "record":
+    record(args.task, args.out, args.resets, args.steps, args.seed)
+  elif args.command == "expert":
+    expert(args.task, args.out, np.load(args.vectors), args.steps)
+  elif args.command == "serve":
+    serve(args.task)
+  else:
+    transfer(args.task, args.policy, args.out, np.load(args.vectors))
+
+
+if __name__ == "__main__":
+  assert metaworld.__version__ if hasattr(metaworld, "__version__") else True
+  main()

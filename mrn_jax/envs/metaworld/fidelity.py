@@ -1,0 +1,86 @@
+"""Replay of native Meta-world recordings on our MJX tasks (fidelity checks).
+
+A recording (made by ``benchmarks/metaworld_reference/native.py record``)
+holds matched resets (``task_vectors``, the original's ``rand_vec``) and, for
+each action kind (``expert``: Meta-world's v3 expert, closed-loop on the
+native env; ``random``: smooth random actions), the actions and the native
+trajectory: ``*_frames`` (R, T + 1, 18) = obs[0:18] at steps 0..T,
+``*_reward`` and ``*_success`` (R, T + 1).
+
+:func:`replay` plays the same actions open-loop from the same resets on our
+task; :func:`errors` compares the two: the hand (obs[0:3]), the gripper
+opening (obs[3]) and each object position slot the task reports (obs[4:7],
+and obs[11:14] where the task has a second object) at given steps.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mrn_jax.envs.metaworld import TASKS, base
+
+# Object position slots of the 18-dim frame, per task (a second object only
+# where the task reports one: hammer's nail).
+OBJECT_SLOTS = {task: ((4, 7),) for task in TASKS}
+OBJECT_SLOTS["hammer"] = ((4, 7), (11, 14))
+ACTION_KINDS = ("expert", "random")
+
+
+@functools.lru_cache(maxsize=None)
+def _replayer(task: str):
+  env = TASKS[task](base.default_config())
+
+  @jax.jit
+  def run(task_vectors, actions):
+    keys = jax.random.split(jax.random.PRNGKey(0), task_vectors.shape[0])
+    state = jax.vmap(env.reset_to_task)(keys, task_vectors)
+
+    def body(state, action):
+      state = jax.vmap(env.step)(state, action)
+      return state, (state.obs[:, :18], state.reward, state.metrics["success"])
+
+    _, (frames, reward, success) = jax.lax.scan(
+        body, state, jnp.swapaxes(actions, 0, 1))
+    frames = jnp.concatenate([state.obs[None, :, :18], frames])
+    zero = jnp.zeros((1,) + reward.shape[1:])
+    return (jnp.swapaxes(frames, 0, 1),
+            jnp.swapaxes(jnp.concatenate([zero, reward]), 0, 1),
+            jnp.swapaxes(jnp.concatenate([zero, success]), 0, 1))
+
+  return env, run
+
+
+def replay(task: str, task_vectors, actions) -> dict[str, np.ndarray]:
+  """Our task's trajectory under open-loop ``actions`` (R, T, 4).
+
+  Returns ``frames`` (R, T + 1, 18), ``reward`` and ``success`` (R, T + 1),
+  laid out as a recording's.
+  """
+  _, run = _replayer(task)
+  frames, reward, success = run(jnp.asarray(task_vectors, jnp.float32),
+                                jnp.asarray(actions, jnp.float32))
+  return {"frames": np.asarray(frames), "reward": np.asarray(reward),
+          "success": np.asarray(success)}
+
+
+def errors(task: str, native_frames, our_frames, steps=(10, 50, 200)) -> dict:
+  """Per-step errors, each (R,) per reset: ``hand``, ``gripper``, ``object``.
+
+  ``hand`` and ``object`` are Euclidean distances (m); ``object`` is the
+  largest over the task's object slots; ``gripper`` is |Δ obs[3]|.
+  """
+  out = {}
+  for t in steps:
+    if t >= native_frames.shape[1]:
+      continue
+    a, b = native_frames[:, t], our_frames[:, t]
+    objects = [np.linalg.norm(a[:, lo:hi] - b[:, lo:hi], axis=-1)
+               for lo, hi in OBJECT_SLOTS[task]]
+    out[t] = {"hand": np.linalg.norm(a[:, :3] - b[:, :3], axis=-1),
+              "gripper": np.abs(a[:, 3] - b[:, 3]),
+              "object": np.max(objects, axis=0)}
+  return out
