@@ -9,6 +9,10 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
   python benchmarks/metaworld_reference/compare.py experts [--tasks ...]
       (b) Meta-world's v3 experts closed-loop on 50 matched resets, goal
       visible: return and success on each side.
+  python benchmarks/metaworld_reference/compare.py speed [--tasks ...]
+      Env steps/s: ours (``mrn_jax.envs.metaworld.benchmark``, 4 and 64
+      envs, jitted scan of random actions) and native (one core, process
+      CPU time), measured one after the other; run it on an idle machine.
   python benchmarks/metaworld_reference/compare.py transfer --task T --workdir RUN
       (c) the deterministic SAC policy of a run's last checkpoint on 50
       matched resets, goal hidden, on ours and on native.
@@ -169,6 +173,37 @@ def print_experts(rows):
           f"{r['native_success']:.2f} | {r['our_success']:.2f} |")
 
 
+# ----- speed ------------------------------------------------------------------
+def speed_table(tasks, venv, sizes=(4, 64)):
+  from mrn_jax.envs.metaworld import benchmark  # pylint: disable=import-outside-toplevel
+  rows = []
+  for task in tasks:
+    out = subprocess.run([native_python(venv), NATIVE, "speed", task],
+                         check=True, capture_output=True, text=True)
+    row = {"task": task, "native_steps_per_s": float(out.stdout.split()[-1])}
+    for n in sizes:
+      ours = benchmark.steps_per_second(task, n)
+      row[f"ours_{n}_steps_per_s"] = ours["env_steps_per_s"]
+      row[f"ours_{n}_compile_s"] = ours["compile_s"]
+    rows.append(row)
+  return rows
+
+
+def print_speed(rows):
+  sizes = [k.split("_")[1] for k in rows[0] if k.endswith("_steps_per_s")
+           and k.startswith("ours_")]
+  print("| task | native (1 core) | " + " | ".join(
+      f"ours, {n} envs | / native" for n in sizes) + " |")
+  print("|" + "---|" * (2 + 2 * len(sizes)))
+  for r in rows:
+    cells = []
+    for n in sizes:
+      v = r[f"ours_{n}_steps_per_s"]
+      cells += [f"{v:.0f}", f"{v / r['native_steps_per_s']:.2f}"]
+    print(f"| {r['task']} | {r['native_steps_per_s']:.0f} | " +
+          " | ".join(cells) + " |")
+
+
 # ----- (c) transfer of a learned policy -------------------------------------
 def transfer_table(task, workdirs, venv, resets, seed, seed_index=0):
   vectors = matched_vectors(task, resets, seed)
@@ -207,7 +242,8 @@ def print_transfer(rows):
 
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  parser.add_argument("command", choices=("replay", "experts", "transfer"))
+  parser.add_argument("command",
+                      choices=("replay", "experts", "speed", "transfer"))
   parser.add_argument("--tasks", nargs="+", default=list(TASKS))
   parser.add_argument("--task", help="transfer: the task of the runs")
   parser.add_argument("--workdir", nargs="+", default=[],
@@ -231,6 +267,9 @@ def main(argv=None):
   elif args.command == "experts":
     rows = experts_table(args.tasks, args.venv, args.resets, args.seed)
     print_experts(rows)
+  elif args.command == "speed":
+    rows = speed_table(args.tasks, args.venv)
+    print_speed(rows)
   else:
     if args.task not in TASKS or not args.workdir:
       parser.error("transfer needs --task (one of the six) and --workdir")

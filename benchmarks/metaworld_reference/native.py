@@ -19,6 +19,9 @@ Commands:
       Reads batches of observations on stdin and writes the expert's actions
       for each on stdout (each array framed as an 8-byte length and its
       ``.npy`` bytes), until stdin closes.
+  speed TASK [--steps N]
+      Env steps/s of the native task with uniform random actions, process
+      CPU time, resets excluded (one core).
   transfer TASK POLICY.npz OUT.npz --vectors V.npy
       A deterministic MLP policy (weights in POLICY.npz: ``w0, b0, w1, ...``,
       tanh of the mean head's first ``action_size`` outputs) on the given
@@ -166,6 +169,23 @@ def transfer(task, policy_path, out, vectors):
                       success=np.array([r[3].max() for r in runs]))
 
 
+def speed(task, steps):
+  import time  # pylint: disable=import-outside-toplevel
+  env = make_env(task)
+  rng = np.random.default_rng(0)
+  actions = rng.uniform(-1, 1, (steps, 4)).astype(np.float32)
+  env.reset()
+  elapsed, t = 0.0, 0
+  while t < steps:
+    if env.curr_path_length >= EPISODE:
+      env.reset()
+    start = time.process_time()
+    env.step(actions[t])
+    elapsed += time.process_time() - start
+    t += 1
+  print(f"{steps / elapsed:.1f}")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="command", required=True)
@@ -182,6 +202,9 @@ def main(argv=None):
   p.add_argument("--steps", type=int, default=EPISODE)
   p = sub.add_parser("serve")
   p.add_argument("task", choices=sorted(EXPERTS))
+  p = sub.add_parser("speed")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p.add_argument("--steps", type=int, default=5000)
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -194,6 +217,8 @@ def main(argv=None):
     expert(args.task, args.out, np.load(args.vectors), args.steps)
   elif args.command == "serve":
     serve(args.task)
+  elif args.command == "speed":
+    speed(args.task, args.steps)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors))
 
