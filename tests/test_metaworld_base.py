@@ -92,8 +92,12 @@ def test_reset_observation_layout(rollout):
   _, out = rollout
   obs0 = out["obs"][0]
   np.testing.assert_array_equal(obs0[:, 18:36], obs0[:, 0:18])
-  np.testing.assert_allclose(obs0[:, 0:3], np.broadcast_to(
-      ButtonPress.HAND_INIT_POS, (NUM_ENVS, 3)), atol=1e-3)
+  # The hand hangs below its mocap under the arm's weight, as the native
+  # one does after the reset (z 0.1957 there, 4.3 mm low).
+  np.testing.assert_allclose(obs0[:, 0:2], np.broadcast_to(
+      ButtonPress.HAND_INIT_POS[:2], (NUM_ENVS, 2)), atol=1e-3)
+  sag = ButtonPress.HAND_INIT_POS[2] - obs0[:, 2]
+  assert np.all((sag > 0.003) & (sag < 0.005)), sag
   np.testing.assert_allclose(obs0[:, 3], 1.0, atol=1e-3)  # gripper open
   # Object block: button front = box + (0, -0.193, 0); quat (1, 0, 0, 0).
   box = out["task_vector"]

@@ -205,13 +205,14 @@ def print_speed(rows):
 
 
 # ----- (c) transfer of a learned policy -------------------------------------
-def transfer_table(task, workdirs, venv, resets, seed, seed_index=0):
+def transfer_table(task, workdirs, venv, resets, seed, seed_index=0,
+                   step=None):
   vectors = matched_vectors(task, resets, seed)
   rows = []
   for workdir in workdirs:
     with tempfile.TemporaryDirectory() as tmp:
       weights = os.path.join(tmp, "policy.npz")
-      step = policy_export.save_actor(workdir, weights, seed_index)
+      step = policy_export.save_actor(workdir, weights, seed_index, step)
       np.save(os.path.join(tmp, "v.npy"), vectors)
       run_native(venv, "transfer", task, weights,
                  os.path.join(tmp, "native.npz"), "--vectors",
@@ -251,6 +252,8 @@ def main(argv=None):
                       "--seed_index picks one)")
   parser.add_argument("--seed_index", type=int, default=None,
                       help="transfer: one seed of a vmapped run (default: all)")
+  parser.add_argument("--step", type=int, default=None,
+                      help="transfer: the checkpoint's step (default: last)")
   parser.add_argument("--recordings", default=RECORDINGS)
   parser.add_argument("--venv", default=DEFAULT_VENV)
   parser.add_argument("--resets", type=int, default=50)
@@ -273,13 +276,13 @@ def main(argv=None):
   else:
     if args.task not in TASKS or not args.workdir:
       parser.error("transfer needs --task (one of the six) and --workdir")
-      rows = []
+    rows = []
     for workdir in args.workdir:
       indices = ([args.seed_index] if args.seed_index is not None
                  else range(policy_export.num_seeds(workdir)))
       for i in indices:
         rows += transfer_table(args.task, [workdir], args.venv, args.resets,
-                               args.seed, i)
+                               args.seed, i, args.step)
     print_transfer(rows)
   print(f"({time.time() - start:.0f} s)")
   if args.out:

@@ -15,7 +15,7 @@ A task subclasses :class:`SawyerEnv` and provides
 * ``_object_obs(data) -> (14,)``: the obs object block ``[4:18]``,
 * ``_reward(obs, data, info, action) -> (reward, success, terms)``.
 
-Facts reproduced (METAWORLD.md): action ``a[:3]`` clipped to [-1, 1], times
+Facts reproduced (Meta-world 3.1.1's ``sawyer_xyz_env.py``): action ``a[:3]`` clipped to [-1, 1], times
 1/100, added to ``mocap_pos`` and clipped to the mocap bounds
 (-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper ``ctrl = [a3, -a3]``; frame_skip 5
 at 2.5 ms; the 39-dim observation ``[hand xpos, gripper opening, 14 object

@@ -5,11 +5,16 @@ vector; the button slides on ``btnbox_joint`` (axis -y, range -0.06..0,
 stiffness 0.5 towards springref 0.5, damping 1, armature 0.001, mass 0.01 at
 (0, -0.1935, 0)). Colliders (MJX primitives):
 
-* ``btnGeom``: the button's front disc (cylinder r 0.043, half-length 0.011 at
-  y = -0.183) as a box of the same area and depth, half sizes
-  (0.038, 0.011, 0.038). In the original the hand pushes this disc and the
-  disc's back face stops on the box front (y = -0.09) after 0.082 m of
-  travel, past the soft joint limit; both contacts are kept.
+* ``btnGeom`` and ``btnGeom45``: the button's front disc (cylinder r 0.043,
+  half-length 0.011 at y = -0.183; MJX has no cylinder-box collision) as a
+  regular octagonal prism, the union of two square boxes turned 45 degrees
+  about the disc's axis, of the disc's area (apothem 0.0418, corners at
+  0.0453). A single square of that area reaches 0.054 at its corners, 11 mm
+  past the disc, and a learned policy pressed the button there with its
+  finger tips, over the top of the round native disc. In the original the
+  hand pushes this disc and the disc's back face stops on the box front
+  (y = -0.09) after 0.082 m of travel, past the soft joint limit; both
+  contacts are kept.
 * ``btnbox_col``: one box over the envelope of the four buttonbox boxes
   (x +-0.12, y -0.09..0.114, z +-0.12); the hole they leave for the rod is not
   needed because only the disc and the hand are paired with it.
@@ -39,16 +44,19 @@ _WORLDBODY = """
            springref="0.5" stiffness="0.5" damping="1" armature="0.001"/>
     <geom name="btnRod" type="capsule" pos="0 -0.128 0" euler="1.5708 0 0"
           size="0.021 0.039" rgba="0.15 0.15 0.15 1" mass="0"/>
-    <geom name="btnGeom" type="box" pos="0 -0.183 0" size="0.038 0.011 0.038"
-          rgba="0.6 0 0 1" mass="0"/>
+    <geom name="btnGeom" type="box" pos="0 -0.183 0"
+          size="0.0418 0.011 0.0418" rgba="0.6 0 0 1" mass="0"/>
+    <geom name="btnGeom45" type="box" pos="0 -0.183 0" euler="0 0.7853982 0"
+          size="0.0418 0.011 0.0418" rgba="0.6 0 0 1" mass="0"/>
   </body>
 </body>
 """
 
 # buttonbox_col contacts (solref 0.01, solimp 0.99 0.99 0.01); the disc's
 # stop on the box front needs them stiff, as in the original.
-_PAIRS = (scene.all_hand_pairs(("btnGeom", "btnRod", "btnbox_col")) +
-          (("btnGeom", "btnbox_col", scene.OBJECT_CONTACT),) +
+_DISC = ("btnGeom", "btnGeom45")
+_PAIRS = (scene.all_hand_pairs(_DISC + ("btnRod", "btnbox_col")) +
+          tuple((disc, "btnbox_col", scene.OBJECT_CONTACT) for disc in _DISC) +
           scene.PAD_TABLE_PAIRS)
 
 

@@ -1,6 +1,6 @@
 """door-open (Meta-world ``SawyerDoorEnvV3``): pull a hinged safe door open.
 
-Facts from METAWORLD.md (door-open-v3) and the original
+Facts from Meta-world 3.1.1 (door-open-v3) and the original
 ``sawyer_xyz/sawyer_door_pull.xml`` + ``objects/assets/doorlockB.xml``:
 
 * the door body sits at ``rand_vec ~ U((0, .85, .15), (.1, .95, .15))``;
@@ -32,7 +32,7 @@ SUCCESS_X_DIST = 0.08
 
 
 def door_open_success(obs: jnp.ndarray, target_pos: jnp.ndarray) -> jnp.ndarray:
-  """1.0 when |handle_x - target_x| <= 0.08 (instantaneous, METAWORLD.md)."""
+  """1.0 when |handle_x - target_x| <= 0.08 (instantaneous, as in Meta-world)."""
   return (jnp.abs(obs[4] - target_pos[0]) <= SUCCESS_X_DIST).astype(jnp.float32)
 
 

@@ -1,6 +1,6 @@
 """hammer (Meta-world ``SawyerHammerEnvV3``): pick up a hammer, drive a nail.
 
-Facts from METAWORLD.md (hammer-v3) and the original
+Facts from Meta-world 3.1.1 (hammer-v3) and the original
 ``sawyer_xyz/sawyer_hammer.xml``, ``objects/assets/hammer.xml`` and
 ``hammerblock.xml``:
 
@@ -39,7 +39,7 @@ def gripper_caging_reward(action, obj_pos, tcp, left_pad_y, right_pad_y,
                           obj_init_pos, init_tcp, obj_radius,
                           pad_success_thresh, xz_thresh,
                           desired_gripper_effort=1.0, high_density=False):
-  """The base ``SawyerXYZEnv._gripper_caging_reward`` (METAWORLD.md, hammer).
+  """The base ``SawyerXYZEnv._gripper_caging_reward`` (Meta-world 3.1.1, hammer).
 
   ``medium_density`` and ``object_reach_radius`` are not used by hammer's call
   and are left out.

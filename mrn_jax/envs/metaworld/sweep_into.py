@@ -1,6 +1,6 @@
 """sweep-into (Meta-world ``SawyerSweepIntoGoalEnvV3``): push a puck into a hole.
 
-Facts from METAWORLD.md (sweep-into-v3) and the original
+Facts from Meta-world 3.1.1 (sweep-into-v3) and the original
 ``sawyer_xyz/sawyer_table_with_hole.xml`` / ``scene/basic_scene_b.xml``:
 
 * the table top of ``basic_scene_b`` is four 5 cm half-thick boxes leaving a
