@@ -23,6 +23,7 @@ Each command prints a markdown table and writes it as JSON (``--out``).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -93,11 +94,22 @@ def print_replay(rows):
 
 
 # ----- (b) closed-loop experts ---------------------------------------------
+@functools.lru_cache(maxsize=None)
+def _our_env(task, goal_observable):
+  """Our task and its jitted batched reset and step, built once per process
+  (the transfer table evaluates several seeds of a run on one task)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
+  config = base.default_config()
+  config.goal_observable = goal_observable
+  env = ENVS[task](config)
+  return env, jax.jit(jax.vmap(env.reset_to_task)), jax.jit(jax.vmap(env.step))
+
+
 def matched_vectors(task, count, seed):
   """Task vectors by the task's rule, drawn with our env's sampler."""
   import jax  # pylint: disable=import-outside-toplevel
-  from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
-  env = ENVS[task](base.default_config())
+  env, _, _ = _our_env(task, True)
   keys = jax.random.split(jax.random.PRNGKey(seed), count)
   return np.asarray(jax.vmap(env.sample_task_vector)(keys), np.float64)
 
@@ -106,12 +118,7 @@ def our_closed_loop(task, vectors, act, goal_observable, steps=EPISODE):
   """Return and success of ``act(obs batch) -> actions`` on our task."""
   import jax  # pylint: disable=import-outside-toplevel
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
-  from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
-  config = base.default_config()
-  config.goal_observable = goal_observable
-  env = ENVS[task](config)
-  reset = jax.jit(jax.vmap(env.reset_to_task))
-  step = jax.jit(jax.vmap(env.step))
+  _, reset, step = _our_env(task, goal_observable)
   state = reset(jax.random.split(jax.random.PRNGKey(0), len(vectors)),
                 jnp.asarray(vectors, jnp.float32))
   returns = np.zeros(len(vectors))

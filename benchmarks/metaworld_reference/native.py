@@ -23,9 +23,9 @@ Commands:
       Env steps/s of the native task with uniform random actions, process
       CPU time, resets excluded (one core).
   transfer TASK POLICY.npz OUT.npz --vectors V.npy
-      A deterministic MLP policy (weights in POLICY.npz: ``w0, b0, w1, ...``,
-      tanh of the mean head's first ``action_size`` outputs) on the given
-      task vectors, goal hidden (the paper's setting): return and success.
+      A deterministic MLP policy (``policy_export.save_actor``'s file) on the
+      given task vectors, goal hidden (the paper's setting): return and
+      success.
 """
 
 from __future__ import annotations
@@ -37,10 +37,10 @@ import warnings
 import numpy as np
 
 import framing
+import policy_export  # its NumPy forward pass imports no JAX
 
 warnings.filterwarnings("ignore")
 
-import metaworld  # noqa: E402
 from metaworld import policies as mw_policies  # noqa: E402
 from metaworld.env_dict import (ALL_V3_ENVIRONMENTS_GOAL_HIDDEN,  # noqa: E402
                                 ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE)
@@ -143,27 +143,16 @@ def serve(task):
         for o in obs]).astype(np.float32))
 
 
-class MLPPolicy:
-  """Deterministic actor: ReLU MLP, tanh of the mean head."""
+class _Policy:
+  """A NumPy ``obs -> action`` in the experts' ``get_action`` form."""
 
-  def __init__(self, path):
-    weights = np.load(path)
-    n = len([k for k in weights.files if k.startswith("w")])
-    self.layers = [(weights[f"w{i}"], weights[f"b{i}"]) for i in range(n)]
-    self.action_size = int(weights["action_size"])
-
-  def get_action(self, obs):
-    x = np.asarray(obs, np.float32)
-    for i, (w, b) in enumerate(self.layers):
-      x = x @ w + b
-      if i < len(self.layers) - 1:
-        x = np.maximum(x, 0.0)
-    return np.tanh(x[:self.action_size])
+  def __init__(self, act):
+    self.get_action = act
 
 
 def transfer(task, policy_path, out, vectors):
   env = make_env(task, goal_observable=False)
-  policy = MLPPolicy(policy_path)
+  policy = _Policy(policy_export.numpy_policy(policy_path))
   runs = [rollout(env, v, policy=policy, steps=EPISODE) for v in vectors]
   np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
                       success=np.array([r[3].max() for r in runs]))
@@ -224,5 +213,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  assert metaworld.__version__ if hasattr(metaworld, "__version__") else True
   main()

@@ -51,7 +51,7 @@ def _replayer(task: str):
             jnp.swapaxes(jnp.concatenate([zero, reward]), 0, 1),
             jnp.swapaxes(jnp.concatenate([zero, success]), 0, 1))
 
-  return env, run
+  return run
 
 
 def replay(task: str, task_vectors, actions) -> dict[str, np.ndarray]:
@@ -60,9 +60,8 @@ def replay(task: str, task_vectors, actions) -> dict[str, np.ndarray]:
   Returns ``frames`` (R, T + 1, 18), ``reward`` and ``success`` (R, T + 1),
   laid out as a recording's.
   """
-  _, run = _replayer(task)
-  frames, reward, success = run(jnp.asarray(task_vectors, jnp.float32),
-                                jnp.asarray(actions, jnp.float32))
+  frames, reward, success = _replayer(task)(
+      jnp.asarray(task_vectors, jnp.float32), jnp.asarray(actions, jnp.float32))
   return {"frames": np.asarray(frames), "reward": np.asarray(reward),
           "success": np.asarray(success)}
 
