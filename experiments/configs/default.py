@@ -1,7 +1,7 @@
 """Every field of an experiment, with the defaults of SAC on cheetah_run.
 
 Variants (``sac.py``, ``pebble.py``, ``mrn.py``) import this and change only
-what differs. Per-task values from REFERENCE.md are in ``tasks.py``.
+what differs. Per-task values of the paper and its official scripts are in ``tasks.py``.
 """
 
 from ml_collections import config_dict
@@ -71,7 +71,7 @@ def get_config():
   c.human.video_height = 240  # rendered segment height in pixels (even)
   c.human.fps = 20  # playback frame rate of the segment videos
 
-  c.surf = config_dict.ConfigDict()  # SURF (algo 'surf', or reward.surf): REFERENCE.md §1
+  c.surf = config_dict.ConfigDict()  # SURF (algo 'surf', or reward.surf): its paper's and code's values
   c.surf.window = 5  # extra steps stored on each side of a segment (stored: segment_length + 2·window)
   c.surf.crop_range = 5  # crop lengths are segment_length ± crop_range, inside the stored window
   c.surf.inv_label_ratio = 100  # unlabelled pairs drawn per labelled query of a session
@@ -81,7 +81,7 @@ def get_config():
   c.surf.reward_update = 1000  # iterations per session: ceil(reward_update × labelled pairs / reward.batch_size)
   c.surf.unlabelled_capacity = 0  # unlabelled pairs kept (a ring); 0: ten sessions' worth
 
-  c.rune = config_dict.ConfigDict()  # RUNE (algo 'rune'): REFERENCE.md §1
+  c.rune = config_dict.ConfigDict()  # RUNE (algo 'rune'): its paper's and code's values
   c.rune.beta0 = 0.05  # initial weight of the ensemble-std bonus
   c.rune.decay = 1e-5  # beta_t = beta0 · (1 − decay)^t, t the env step
 

@@ -10,5 +10,5 @@ from experiments.configs import default, tasks
 def get_config(arg: str = "walker_walk"):
   config = default.get_config()
   config.algo = "pebble"
-  config.num_seed_steps = 1000  # PbRL seed steps (REFERENCE.md)
+  config.num_seed_steps = 1000  # PbRL seed steps (the official scripts' value)
   return tasks.select(config, arg)

@@ -14,7 +14,7 @@ from ml_collections import config_dict
 from experiments.configs import default, tasks
 
 # task: (num_envs, unroll_length, minibatch_size, lr, gae_lambda,
-#        num_train_steps). From B-Pref's PrefPPO scripts (REFERENCE.md §1):
+#        num_train_steps). From B-Pref's PrefPPO scripts:
 # walker_walk, quadruped_walk, button-press (n_envs 16 of its {16, 64}
 # sweep), sweep-into (its script: minibatch 256, n_envs 32 of {32, 64}).
 # Not given by B-Pref, our choice: cheetah_run as walker_walk (the other

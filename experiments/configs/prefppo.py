@@ -6,7 +6,7 @@ values with the paper's label budget), ``:<task>_cpu`` (CPU size),
 
 Built on ``ppo.py`` (``add_ppo_fields`` and its per-task PPO values) plus
 the PbRL fields of ``default.py`` (``reward.*``, ``unsup.*``). B-Pref's
-PrefPPO scripts (REFERENCE.md §1): 32,000 steps of state-entropy
+PrefPPO scripts: 32,000 steps of state-entropy
 pre-training at 50 epochs per rollout, disagreement sampling (feed_type 1),
 50-step segments, the 3×256 tanh reward ensemble, sessions every 16,000 env
 steps (``train_PrefPPO.py``'s default ``--re-num-interaction``; its scripts

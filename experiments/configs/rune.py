@@ -1,5 +1,5 @@
 """RUNE: PEBBLE plus the decaying exploration bonus β_t · std of the reward
-ensemble, added to the reward the SAC update sees (REFERENCE.md §1).
+ensemble, added to the reward the SAC update sees (RUNE's paper).
 
 Usage: ``--config experiments/configs/rune.py:<task>``, ``:<task>_cpu`` or
 ``:tiny``.

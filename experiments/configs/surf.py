@@ -2,7 +2,7 @@
 
 Segments are stored with ``surf.window`` extra steps on each side; each
 session also draws ``surf.inv_label_ratio`` unlabelled pairs per query and
-trains with pseudo-labels and random crops (REFERENCE.md §1). SURF's reward
+trains with pseudo-labels and random crops (SURF's paper). SURF's reward
 training combines with MRN too: ``mrn.py:<task> --config.reward.surf=True``.
 
 Usage: ``--config experiments/configs/surf.py:<task>``, ``:<task>_cpu`` or

@@ -1,4 +1,4 @@
-"""Per-task settings of the paper and the official scripts (REFERENCE.md §1).
+"""Per-task settings of the paper and the official scripts.
 
 ``apply(config, task)`` writes a task's row into a config made by
 ``default.get_config()``.
@@ -21,7 +21,7 @@ TASKS = {
 # family: (hidden_dim, hidden_depth, batch_size)
 NETWORKS = {"dmc": (1024, 2, 1024), "metaworld": (256, 3, 512)}
 
-# SURF per family: (inv_label_ratio, reward_update). REFERENCE.md gives
+# SURF per family: (inv_label_ratio, reward_update). SURF's scripts give
 # walker_walk (100, 1000) and hammer (10, 20); the other DMC tasks take
 # walker's values and the other Meta-world tasks hammer's.
 SURF = {"dmc": (100, 1000), "metaworld": (10, 20)}

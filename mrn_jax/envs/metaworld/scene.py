@@ -152,8 +152,9 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       regularisation), so it sets how far the hand drives objects into their
       soft joint limits (e.g. the drawer, 4 cm past its range). Realised as
       joint armature on the slides on top of ``MOVING_MASS``.
-    hand_damping: damping (N s/m) of the hand slides; stands in for the
-      arm's joint damping, which makes the original hand lag its mocap.
+    hand_damping: damping (N s/m) of the hand slides. Against the stiff
+      connect it barely moves the hand (0 to 40 N s/m changed a 30-step
+      full-speed move by 2 mm); the lag comes from ``weld_timeconst``.
     iterations: Newton solver iterations.
     ls_iterations: line-search iterations.
     weld_timeconst: time constant (s) of the mocap-to-hand connect. The
