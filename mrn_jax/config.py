@@ -75,6 +75,25 @@ def replay_capacity(config) -> int:
   return config.replay_capacity or config.num_train_steps
 
 
+def horizon_users(config) -> list[str]:
+  """What in the run is sized or scheduled by ``num_train_steps``, each as
+  the field that makes it so and what it does; a resume may not change
+  ``num_train_steps`` when this is not empty
+  (:func:`mrn_jax.logger.check_workdir`).
+
+  Off-policy: ``replay_capacity = 0`` sizes the replay buffer by it. PPO:
+  the linear clip schedule decays ε to 0 at it, so a new horizon would make
+  ε jump.
+  """
+  if algorithm(config).on_policy:
+    from mrn_jax.ppo.config import horizon_users as ppo_users  # lazy: cycle
+    return ppo_users(config)
+  if config.replay_capacity == 0:
+    return ["replay_capacity=0 (the replay buffer holds num_train_steps "
+            "transitions)"]
+  return []
+
+
 def validate(config) -> None:
   """Raises :class:`ConfigError` naming the first bad field."""
   _check(config.algo in ALGOS, "algo",

@@ -14,12 +14,13 @@ import io
 import json
 import math
 import os
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import tqdm
 
 # Fields that may change between launches on one workdir: they change neither
-# the state nor the rows a run writes (num_train_steps extends a run).
+# the state nor the rows a run writes (num_train_steps extends a run, unless
+# something is sized or scheduled by it: check_workdir's horizon_users).
 RESUMABLE_FIELDS = ("num_train_steps", "progress_bar", "checkpoint_frequency",
                     "watchdog_factor", "watchdog_min_s")
 
@@ -69,12 +70,21 @@ def _flatten(d: Mapping, prefix: str = "") -> dict:
   return out
 
 
-def check_workdir(workdir: str, config) -> None:
+def check_workdir(workdir: str, config,
+                  horizon_users: Sequence[str] = ()) -> None:
   """Raises :class:`RunDirError` unless ``workdir`` can hold this run.
 
   Writes nothing that stays: a probe file is created and removed. A workdir
   whose ``config.json`` differs from ``config`` in a field outside
   :data:`RESUMABLE_FIELDS` belongs to another run.
+
+  Args:
+    workdir: the run directory.
+    config: the run's config.
+    horizon_users: what in the run is sized or scheduled by
+      ``num_train_steps`` (``mrn_jax.config.horizon_users``); if any,
+      ``num_train_steps`` may not change either: a linear schedule would
+      jump, a buffer would change size.
   """
   if not workdir:
     raise RunDirError("--workdir is empty")
@@ -108,6 +118,13 @@ def check_workdir(workdir: str, config) -> None:
         + "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
         + "); use a new workdir (only " + ", ".join(RESUMABLE_FIELDS)
         + " may change on resume)")
+  steps = "num_train_steps"
+  if horizon_users and steps in saved and saved[steps] != ours[steps]:
+    raise RunDirError(
+        f"workdir {workdir} holds a run of {steps}={saved[steps]!r}, and "
+        + "; ".join(horizon_users) + f": {steps}={ours[steps]!r} here would "
+        "change it; resume with the same num_train_steps or use a new "
+        "workdir")
 
 
 def _read_rows(path: str, resume_step: int):

@@ -5,7 +5,9 @@ One probe trainer is compiled for the module (``run``); the ``train.train``
 test compiles its own, as ``train`` does ahead of time.
 """
 
+import json
 import math
+import os
 
 import jax
 import jax.numpy as jnp
@@ -245,3 +247,35 @@ def test_train_drives_the_ppo_trainer(tmp_path):
   assert [int(r["step"]) for r in rows] == [0, 2000, 4000]
   again = train.train(config, workdir, progress_bar=False)  # complete: resume
   assert again["eval/episode_return"] == last["eval/episode_return"]
+
+
+def test_extending_a_run_whose_clip_schedule_ends_at_its_horizon_is_refused(
+    tmp_path):
+  """The linear clip schedule decays ε to 0 at ``num_train_steps``: a resume
+  with a new horizon would make ε jump (from 0 at the end of a finished run
+  to half the initial ε when it is doubled), so it is refused before
+  anything is compiled or written; a constant schedule may be extended."""
+  config = ppo_configs.get_config("probe")
+  config.ppo.clip_schedule = "linear"
+  workdir = str(tmp_path)
+  with open(os.path.join(workdir, "config.json"), "w") as f:
+    f.write(config.to_json_best_effort())
+  longer = ppo_configs.get_config("probe")
+  longer.ppo.clip_schedule = "linear"
+  longer.num_train_steps = 2 * config.num_train_steps
+  with pytest.raises(logger.RunDirError,
+                     match=r"num_train_steps=8000, and ppo.clip_schedule="
+                     r"'linear' \(the clip ε decays to 0 at num_train_steps"
+                     r"\): num_train_steps=16000 here would change it"):
+    train.train(longer, workdir, progress_bar=False)
+  assert os.listdir(workdir) == ["config.json"]
+  assert json.load(open(os.path.join(workdir, "config.json")))[
+      "num_train_steps"] == 8000
+  # The same horizon resumes; a constant schedule may be extended.
+  logger.check_workdir(workdir, config, config_lib.horizon_users(config))
+  for c in (config, longer):
+    c.ppo.clip_schedule = "constant"
+  assert config_lib.horizon_users(longer) == []
+  with open(os.path.join(workdir, "config.json"), "w") as f:
+    f.write(config.to_json_best_effort())
+  logger.check_workdir(workdir, longer, config_lib.horizon_users(longer))

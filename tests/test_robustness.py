@@ -321,6 +321,16 @@ def test_workdir_of_another_config_is_refused_before_anything_runs(tmp_path):
   with open(os.path.join(workdir, "config.json"), "w") as f:
     f.write(_probe(seed=3).to_json_best_effort())
   logger.check_workdir(workdir, _probe(seed=3, num_train_steps=5000))
+  # A buffer sized by num_train_steps (replay_capacity = 0) pins it.
+  sized = _probe(seed=3, replay_capacity=0)
+  with open(os.path.join(workdir, "config.json"), "w") as f:
+    f.write(sized.to_json_best_effort())
+  longer = _probe(seed=3, replay_capacity=0, num_train_steps=5000)
+  with pytest.raises(logger.RunDirError, match=r"replay_capacity=0 \(the "
+                     "replay buffer holds num_train_steps transitions\)"):
+    train.train(longer, workdir)
+  with open(os.path.join(workdir, "config.json"), "w") as f:
+    f.write(_probe(seed=3).to_json_best_effort())
   with pytest.raises(logger.RunDirError, match="seed=0 here, 3 there"):
     train.train(_probe(), workdir)
   assert os.listdir(workdir) == ["config.json"]  # nothing else written

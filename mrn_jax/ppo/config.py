@@ -11,6 +11,15 @@ from mrn_jax.ppo import networks
 CLIP_SCHEDULES = ("constant", "linear")
 
 
+def horizon_users(config) -> list[str]:
+  """The PPO fields scheduled by ``num_train_steps``: the linear clip
+  schedule (ε decays to 0 there, :meth:`PPOTrainer._clip`)."""
+  if config.ppo.clip_schedule == "linear":
+    return ["ppo.clip_schedule='linear' (the clip ε decays to 0 at "
+            "num_train_steps)"]
+  return []
+
+
 def _number(config, field: str, ok, expected: str):
   value = config.ppo[field]
   good = (isinstance(value, (int, float)) and not isinstance(value, bool)
