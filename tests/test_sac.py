@@ -105,7 +105,17 @@ def test_bootstrap_is_zero_not_nan_at_a_nonfinite_terminal_state(tiny):
   value = agent.bootstrap(state, next_obs, discount, jax.random.PRNGKey(0))
   assert np.isfinite(value).all()
   np.testing.assert_array_equal(value[jnp.array([0, 2])], 0.0)
-  assert float(value[1]) != 0.0
+  # The finite row: γ·(min_heads Q̄(s′, a′) − α log π(a′|s′)), a′ drawn as
+  # the bootstrap draws it (same key, same batch).
+  action, log_prob = agent.sample_action(state.actor_params, next_obs,
+                                         jax.random.PRNGKey(0))
+  q = agent.critic_apply(state.target_critic_params, next_obs[1:2],
+                         action[1:2])[:, 0]
+  assert q.shape[0] > 1 and float(q.max() - q.min()) > 0  # the min matters
+  alpha = float(jnp.exp(state.log_alpha))
+  expected = 0.99 * (float(q.min()) - alpha * float(log_prob[1]))
+  np.testing.assert_allclose(float(value[1]), expected, rtol=1e-6)
+  assert abs(alpha * float(log_prob[1])) > 1e-3  # the entropy term matters
 
 
 def _probe_batch(key, n=256):
