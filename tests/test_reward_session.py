@@ -44,7 +44,30 @@ def test_feedback_session_end_to_end():
     assert 1 <= int(metrics["reward/epochs"]) <= 3
     assert not np.allclose(jax.tree.leaves(new_state.params)[0],
                            jax.tree.leaves(state.params)[0])
-  # the disagreement session asks other pairs than the uniform first one
+  # The first session labels uniform pairs; the later one (disagreement)
+  # the QUERIES pairs of highest ensemble disagreement among the
+  # QUERIES × large_batch candidates its key draws.
+  select_key = jax.random.split(key, 3)[0]
+  uniform = reward.sample_segment_pairs(store, select_key, QUERIES, H)
+  candidates = reward.sample_segment_pairs(store, select_key, 10 * QUERIES, H)
+  score = np.asarray(reward.selection.disagreement_score(state.params,
+                                                         candidates))
+  top = np.argsort(-score)[:QUERIES]
+  assert score[top].min() > np.median(score)
+  for (_, new_prefs, metrics), drawn, chosen in (
+      (first, uniform, np.arange(QUERIES)), (later, candidates, top)):
+    n = int(metrics["reward/labelled"])
+    assert n > 0
+    flat = lambda a, b: np.concatenate(
+        [np.asarray(a).reshape(len(a), -1), np.asarray(b).reshape(len(b), -1)],
+        -1)
+    stored = flat(new_prefs.obs0[:n], new_prefs.obs1[:n])
+    drawn = flat(drawn.obs0, drawn.obs1)
+    # each stored pair is one of the chosen candidates (skipped ones left
+    # out; a pair drawn twice matches twice)
+    for row in stored:
+      match = set(np.flatnonzero((drawn == row).all(-1)).tolist())
+      assert match & set(chosen.tolist()), (sorted(match), chosen)
   assert not np.allclose(first[1].obs0[:2], later[1].obs0[:2])
 
 
