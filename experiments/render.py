@@ -8,9 +8,10 @@ another, each frame with the true return so far and, for Meta-world, the
 success flag. A run of several seeds (``num_seeds`` > 1) renders seed 0
 unless ``--seed_index`` says otherwise.
 
-Checkpoints are read without orbax's manager, which may clean up the
-temporary directories of a checkpoint being written: a live run can be
-rendered while it trains.
+Checkpoints are read as a relaunch reads them (``checkpoint.Checkpointer``,
+read-only, so the temporary directory of a checkpoint being written stays):
+a live run can be rendered while it trains, and a damaged checkpoint is an
+error, not a state with zeros or flipped bytes in it.
 
 Exit codes: 0 done; 2 bad input (no run, no checkpoint, unknown step).
 """
@@ -136,35 +137,32 @@ def _abstract_state(trainer):
 
 
 def restore_state(trainer, workdir: str, step: int, seed_index: int = 0):
-  """The train state of one seed at ``step`` (host arrays, read-only)."""
+  """The train state of one seed at ``step``.
+
+  Raises:
+    RunError: ``seed_index`` is not a seed of the run, or the checkpoint is
+      damaged, of another config, or fails to read (the cause named).
+  """
   import jax  # pylint: disable=g-import-not-at-top
-  import numpy as np  # pylint: disable=g-import-not-at-top
-  import orbax.checkpoint as ocp  # pylint: disable=g-import-not-at-top
-  from mrn_jax import seeds as seeds_lib  # pylint: disable=g-import-not-at-top
+  from mrn_jax import checkpoint, seeds as seeds_lib  # pylint: disable=g-import-not-at-top
 
   num_seeds = trainer.num_seeds
   if not 0 <= seed_index < num_seeds:
     raise RunError(f"--seed_index {seed_index} is not a seed of this run "
                    f"(num_seeds={num_seeds})")
   template = _abstract_state(trainer)
-  path = os.path.join(workdir, "checkpoints", str(step), "default")
-  flat = ocp.StandardCheckpointer().restore(os.path.abspath(path))
-  leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
-  restored = []
-  for i, (where, leaf) in enumerate(leaves):
-    seeded = num_seeds > 1 and jax.tree_util.keystr(where) != ".env_steps"
-    shape = ((num_seeds,) if seeded else ()) + tuple(leaf.shape)
-    value = flat.get(f"leaf_{i:05d}", np.zeros(shape, leaf.dtype))
-    if tuple(np.shape(value)) != shape:
-      raise RunError(
-          f"the checkpoint {path} does not match its config.json: "
-          f"{jax.tree_util.keystr(where)} is {tuple(np.shape(value))} there, "
-          f"{shape} from the config (written by another mrn_jax version?)")
-    restored.append(np.asarray(value))
-  if len(flat) > len(leaves):
-    raise RunError(f"the checkpoint {path} has {len(flat)} arrays, more than "
-                   f"its config's state ({len(leaves)})")
-  state = jax.tree_util.tree_unflatten(treedef, restored)
+  if num_seeds > 1:  # the seed axis on every leaf but the shared step
+    template = jax.tree_util.tree_map_with_path(
+        lambda where, x: x if jax.tree_util.keystr(where) == ".env_steps" else
+        jax.ShapeDtypeStruct((num_seeds, *x.shape), x.dtype), template)
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"),
+                                 read_only=True)
+  try:
+    state = ckpt.restore(step, template)
+  except checkpoint.CheckpointError as e:
+    raise RunError(str(e)) from None
+  except Exception as e:  # pylint: disable=broad-except
+    raise RunError(str(ckpt.read_failure(step, e))) from e
   return seeds_lib.unstack(state, seed_index) if num_seeds > 1 else state
 
 

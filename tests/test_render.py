@@ -207,6 +207,32 @@ def test_restore_picks_the_seed_of_a_seeded_run(tiny_run):
     render_cli.restore_state(trainer, workdir, 20, seed_index=2)
 
 
+@pytest.mark.parametrize("damage", ["missing_leaf", "flipped_byte"])
+def test_restore_refuses_a_damaged_checkpoint(tiny_run, tmp_path, monkeypatch,
+                                              damage):
+  """``mrn-render`` reads checkpoints the way a relaunch does: a leaf missing
+  from the data, or data that fail their checksum, is an error naming the
+  checkpoint (never a leaf of zeros or of flipped bytes)."""
+  _, trainer, saved = tiny_run
+  workdir = str(tmp_path)
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
+  full = checkpoint._flat  # pylint: disable=protected-access
+  if damage == "missing_leaf":  # the actor's first kernel is not written
+    monkeypatch.setattr(checkpoint, "_flat", lambda state: {
+        k: v for k, v in full(state).items() if k != "leaf_00001"})
+  ckpt.save(20, saved)
+  monkeypatch.setattr(checkpoint, "_flat", full)
+  if damage == "flipped_byte":  # the leaves' values (not orbax's index)
+    data = os.path.join(workdir, "checkpoints", "20", "default", "d")
+    path = max((os.path.join(data, f) for f in os.listdir(data)),
+               key=os.path.getsize)
+    raw = bytearray(open(path, "rb").read())
+    raw[len(raw) // 3] ^= 0x01
+    open(path, "wb").write(bytes(raw))
+  with pytest.raises(render_cli.RunError, match=f"{workdir}/checkpoints/20"):
+    render_cli.restore_state(trainer, workdir, 20)
+
+
 def test_an_older_config_json_gets_the_new_fields_defaults(tmp_path):
   saved = json.loads(_tiny_config().to_json_best_effort())
   del saved["num_seeds"]  # a field added after the run was made
@@ -273,3 +299,20 @@ def test_write_video_writes_the_runs_video_and_its_preview(tiny_run):
   train.write_video(trainer, saved, workdir, 30, log)
   assert train._unbatched_env.cache_info().hits == hits + 1  # pylint: disable=protected-access
   assert os.path.exists(os.path.join(workdir, "videos", "step_30.mp4"))
+
+
+def test_a_failed_video_write_is_a_warning_and_the_run_goes_on(
+    tiny_run, monkeypatch, capsys):
+  """``video_frequency``: a video that cannot be written (here a full disk)
+  warns in one line and returns ``None``; the trainer's loop goes on."""
+  workdir, trainer, saved = tiny_run
+
+  def full_disk(*args, **kwargs):
+    raise OSError(28, "No space left on device")
+
+  monkeypatch.setattr(render, "policy_video", full_disk)
+  assert train.write_video(trainer, saved, workdir, 40, None) is None
+  lines = capsys.readouterr().err.strip().splitlines()
+  assert len(lines) == 1, lines
+  assert lines[0].startswith("warning: no video at step 40 ("), lines[0]
+  assert "No space left on device" in lines[0] and "goes on" in lines[0]
