@@ -23,11 +23,20 @@ def _load(variant, arg):
 def test_config_loads_and_validates(variant, arg):
   config = _load(variant, arg)
   assert config.algo == variant
-  if config.task in envs.list_tasks():
-    config_lib.validate(config)
-  else:  # a task of a later issue: a clear error naming the field
-    with pytest.raises(config_lib.ConfigError, match="config.task: unknown"):
-      config_lib.validate(config)
+  assert config.task in envs.list_tasks(), config.task  # every task exists
+  config_lib.validate(config)
+
+
+def test_a_missing_task_family_module_is_an_error(monkeypatch):
+  """A family module that is not installed is named, not skipped (its
+  tasks would be "unknown" with no word why)."""
+  from mrn_jax.envs import registry
+  monkeypatch.setattr(registry, "_FAMILY_MODULES",
+                      registry._FAMILY_MODULES + ("mrn_jax.envs.nope",))
+  monkeypatch.setattr(registry, "_loaded", False)
+  with pytest.raises(registry.MissingFamilyError,
+                     match="task family module mrn_jax.envs.nope is missing"):
+    envs.list_tasks()
 
 
 def test_paper_values():

@@ -60,7 +60,17 @@ def register(name: str, env_class, default_config, family: str,
     _ALIASES[alias] = name
 
 
+class MissingFamilyError(ImportError):
+  """A task family module of :data:`_FAMILY_MODULES` is not installed."""
+
+
 def _load_families() -> None:
+  """Imports every task family module (each registers its tasks).
+
+  Raises:
+    MissingFamilyError: a family module is missing (an incomplete install),
+      named in the message; its tasks would otherwise be "unknown".
+  """
   global _loaded
   if _loaded:
     return
@@ -68,8 +78,11 @@ def _load_families() -> None:
     try:
       importlib.import_module(module)
     except ModuleNotFoundError as e:
-      if e.name != module:  # a real missing dependency, not a missing family
+      if e.name != module:  # a real missing dependency: its own message
         raise
+      raise MissingFamilyError(
+          f"the task family module {module} is missing, so its tasks are "
+          "not registered; reinstall mrn_jax (pip install -e .)") from None
   _loaded = True
 
 
