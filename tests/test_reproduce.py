@@ -104,9 +104,18 @@ def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
   assert reproduce.status(mrn, workdir) == "done"
 
 
-def test_bad_arguments_are_refused(capsys):
-  with pytest.raises(SystemExit):
-    reproduce.main(["--suite", "cpu", "--only", "ppo/none", "--dry_run"])
-  assert "matches no cell" in capsys.readouterr().err
-  with pytest.raises(SystemExit):
-    reproduce.main(["--suite", "nope"])
+@pytest.mark.parametrize("argv, message", [
+    (["--suite", "cpu", "--only", "ppo/none", "--dry_run"],
+     "error: --only 'ppo/none' matches no cell of the cpu suite"),
+    (["--suite", "nope"], "error: argument --suite: invalid choice: 'nope'"),
+    (["--suite", "cpu", "--jobs", "0", "--dry_run"],
+     "error: --jobs must be >= 1, got 0"),
+    ([], "error: the following arguments are required: --suite"),
+])
+def test_bad_arguments_are_refused(capsys, argv, message):
+  """Bad arguments exit with 2 and argparse's usage and one error line."""
+  with pytest.raises(SystemExit) as e:
+    reproduce.main(argv)
+  assert e.value.code == 2
+  err = capsys.readouterr().err
+  assert err.startswith("usage: ") and message in err.splitlines()[-1], err
