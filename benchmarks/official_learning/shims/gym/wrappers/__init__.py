@@ -1,0 +1,3 @@
+"""``gym.wrappers``: only ``TimeLimit``."""
+
+from gym.wrappers.time_limit import TimeLimit  # noqa: F401
