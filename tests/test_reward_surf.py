@@ -91,6 +91,19 @@ def test_semi_supervised_training_learns(setup):
   assert 0.0 < float(metrics["reward/pseudo_label_fraction"]) < 1.0
   for leaf in jax.tree.leaves(new_state.params):
     assert np.all(np.isfinite(leaf))  # NaN slots beyond count never read
+  # The unlabelled term counts, weighted by lambda_u: one iteration from the
+  # trained state (confident pseudo-labels), same key and batches, at
+  # lambda_u = 0 and 1; the reported loss is supervised + lambda_u × it.
+  one = {lam: jax.jit(surf.make_surf_trainer(
+      reward.make_reward_optimizer(3e-3), batch_size=32, mu=2,
+      threshold_u=0.99, lambda_u=lam, window=WINDOW, crop_range=CROP))(
+          new_state, labelled, unlabelled, 1, jax.random.PRNGKey(5))
+         for lam in (0.0, 1.0)}
+  loss = {lam: float(m["reward/loss"]) for lam, (_, m) in one.items()}
+  assert float(one[1.0][1]["reward/pseudo_label_fraction"]) > 0.1
+  assert loss[1.0] - loss[0.0] > 1e-4, loss  # the unlabelled loss
+  assert not np.allclose(jax.tree.leaves(one[1.0][0].params)[0],
+                         jax.tree.leaves(one[0.0][0].params)[0])
   # with no labelled pairs the session is a no-op
   empty = synthetic(jax.random.PRNGKey(1), 0, 700)
   same, metrics = train(state, empty, unlabelled, 20, jax.random.PRNGKey(4))
