@@ -14,6 +14,16 @@ instead: the env state and per-env episode returns are sharded, everything
 else (SAC, buffer, reward model) is replicated, and XLA gathers the envs'
 transitions for the buffer insert.
 
+A leaf with no elements (an MJX env state of a model without equality
+constraints, tendons, mocap bodies, ... holds several) is replicated
+whatever its axes: there is nothing to split, and XLA returns such an
+output replicated whatever constraint it is given, so a program compiled
+for a split input would refuse its own output on the next call.
+
+The sharded axis is split over as many devices as divide it evenly (``gcd``
+of the axis and the device count); :meth:`Placement.idle_warning` says when
+that leaves devices idle.
+
 Several processes (``jax.distributed``, :mod:`mrn_jax.hosts`) each place
 their own share of the seeds on their own local devices: nothing crosses a
 process boundary inside a program.
@@ -45,7 +55,8 @@ class Placement:
     devices = list(jax.local_devices() if devices is None else devices)
     self.kind = "seed" if num_seeds > 1 else "env"
     self.axis_size = num_seeds if num_seeds > 1 else num_envs
-    self.num_devices = math.gcd(self.axis_size, len(devices))
+    self.available = len(devices)
+    self.num_devices = math.gcd(self.axis_size, self.available)
     self.num_envs = num_envs
     self.mesh = Mesh(devices[:self.num_devices], (AXIS,))
     self._split = NamedSharding(self.mesh, PartitionSpec(AXIS))
@@ -57,18 +68,34 @@ class Placement:
     return self.num_devices > 1
 
   def describe(self) -> str:
-    return (f"{self.axis_size} {self.kind}s over {self.num_devices} "
-            f"device(s) ({self.mesh.devices.flat[0].platform})")
+    """E.g. ``2 seeds over 2 of 2 devices (cpu)``: the run header's line."""
+    return (f"{_count(self.axis_size, self.kind)} over {self.num_devices} of "
+            f"{_count(self.available, 'device')} "
+            f"({self.mesh.devices.flat[0].platform})")
+
+  def idle_warning(self) -> str | None:
+    """A line saying how many devices the placement leaves idle, or None
+    when it uses them all."""
+    idle = self.available - self.num_devices
+    if not idle:
+      return None
+    field = "num_seeds" if self.kind == "seed" else "num_envs"
+    return (f"{idle} of {self.available} devices idle: "
+            f"{_count(self.axis_size, self.kind)} split evenly over "
+            f"gcd({self.axis_size}, {self.available}) = "
+            f"{_count(self.num_devices, 'device')}; make {field} a multiple "
+            f"of {self.available} to use every device")
 
   def shardings(self, ts):
     """A :class:`NamedSharding` per leaf of the train state ``ts``."""
     whole = jax.tree.map(lambda _: self._whole, ts)
     if self.kind == "seed":
-      return jax.tree.map(lambda _: self._split, ts).replace(
-          env_steps=self._whole)
+      return jax.tree.map(
+          lambda x: self._whole if x.size == 0 else self._split,
+          ts).replace(env_steps=self._whole)
 
     def per_env(x):
-      return (self._split if getattr(x, "ndim", 0) >= 1 and
+      return (self._split if getattr(x, "ndim", 0) >= 1 and x.size > 0 and
               x.shape[0] == self.num_envs else self._whole)
 
     return whole.replace(env_state=jax.tree.map(per_env, ts.env_state),
@@ -95,6 +122,10 @@ class Placement:
       return (self.constrain(ts), *outputs)
 
     return placed
+
+
+def _count(n: int, noun: str) -> str:
+  return f"{n} {noun}{'s' if n != 1 else ''}"
 
 
 def local_devices(num_devices: int = 0) -> list:

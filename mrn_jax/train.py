@@ -569,8 +569,10 @@ def train(config, workdir: str, *, progress_bar=None,
     trainer = PPOTrainer(config)
   else:
     trainer = Trainer(config)
-  if trainer.placement.active:
-    _say(f"sharding: {trainer.placement.describe()}")
+  _say(f"placement: {trainer.placement.describe()}")
+  idle = trainer.placement.idle_warning()
+  if idle:
+    print(f"warning: {idle}", file=sys.stderr, flush=True)
   bar = config.progress_bar if progress_bar is None else progress_bar
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   ts = trainer.init_run_state()

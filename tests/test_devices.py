@@ -90,3 +90,34 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
                                  rtol=1e-2, atol=1e-3, err_msg=f"{key} {name}")
       compared += 1
   assert compared >= 80
+
+
+def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):
+  """Real MJX states (tiny MRN on cheetah_run and button-press) over 2 host
+  devices (``tests/device_checks.py mjx``), on the env axis (one seed's 2
+  envs) and the seed axis (2 seeds): placed, then a program pinned to the
+  placement and compiled ahead of time, as the run's chunk is, takes its
+  own output twice, every leaf staying where the placement puts it. Their
+  env states hold zero-size arrays (no equality constraints, tendons, ...).
+  One seed's 3 envs use one of the 2 devices, and say so."""
+  import json
+  subprocess.run([sys.executable, os.path.join(ROOT, "tests",
+                                               "device_checks.py"),
+                  str(tmp_path), "mjx"], check=True, cwd=ROOT, timeout=600,
+                 env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"))
+  found = json.loads((tmp_path / "mjx.json").read_text())
+  for task in ("cheetah_run", "button-press"):
+    for axis, what in (("envs", "2 envs"), ("seeds", "2 seeds")):
+      got = found[f"{task}/{axis}"]
+      where = f"{task}, {axis}: {got}"
+      assert got["error"] is None and got["moved"] == [], where
+      assert got["placement"] == f"{what} over 2 of 2 devices (cpu)", where
+      assert got["steps"] == 2 and got["zero_size"] >= 20, where
+      assert got["env_state_split"] and got["idle"] is None, where
+      assert got["critic_split"] == (axis == "seeds"), where
+  uneven = found["uneven"]
+  assert uneven["placement"] == "3 envs over 1 of 2 devices (cpu)"
+  assert not uneven["active"]
+  assert uneven["idle"] == (
+      "1 of 2 devices idle: 3 envs split evenly over gcd(3, 2) = 1 device; "
+      "make num_envs a multiple of 2 to use every device")

@@ -157,7 +157,7 @@ def test_seed_and_env_axes_over_two_devices_match_one_device(runs, tmp_path):
     info = json.loads((tmp_path / f"{name}.json").read_text())
     assert info["devices"] == 2
     kind = "2 seeds" if name == "seeds" else "2 envs"
-    assert info["placement"] == f"{kind} over 2 device(s) (cpu)"
+    assert info["placement"] == f"{kind} over 2 of 2 devices (cpu)"
     assert info["leaf_devices"] == [2]  # split or replicated over both
     assert info["env_state_split"]
     assert info["critic_split"] == (name == "seeds")  # one seed: replicated
