@@ -165,6 +165,28 @@ def validate(config) -> None:
     validate_ppo(config)
 
 
+def auto_fields(config) -> dict:
+  """The fields ``config`` leaves to the machine (``'auto'``), each with
+  what it resolves to here: ``{'sac.matmul_dtype': 'bfloat16'}`` on a CPU
+  with native bf16 matmuls (:func:`networks.matmul_dtype_name`); empty when
+  the dtype is set explicitly."""
+  if config.sac.get("matmul_dtype", "auto") != "auto":
+    return {}
+  return {"sac.matmul_dtype": networks.matmul_dtype_name("auto")}
+
+
+def resolved(config):
+  """A copy of ``config`` with each of its :func:`auto_fields` set to what
+  it resolves to here. A run trains on, and stores, the resolved config, so
+  a resume elsewhere keeps its precision (``logger.check_workdir``)."""
+  out = config.copy_and_resolve_references()
+  with out.unlocked():
+    for field, value in auto_fields(config).items():
+      section, name = field.split(".")
+      out[section][name] = value
+  return out
+
+
 def _validate_human(config) -> None:
   """A person labels one run, from rendered MuJoCo segments."""
   _check(config.get("num_seeds", 1) == 1, "num_seeds",

@@ -25,6 +25,12 @@ RESUMABLE_FIELDS = ("num_train_steps", "progress_bar", "checkpoint_frequency",
                     "watchdog_factor", "watchdog_min_s")
 
 
+# Fields a config may leave to the machine ('auto'); config.json holds what
+# they resolved to. A resume with 'auto' must resolve them alike; a value set
+# explicitly is the user's and may differ (check_workdir's auto_fields).
+MACHINE_FIELDS = ("sac.matmul_dtype",)
+
+
 # Columns that measure time, the only ones allowed to differ between a resumed
 # and an uninterrupted run.
 TIMING_COLUMNS = ("training/steps_per_s",)
@@ -71,20 +77,25 @@ def _flatten(d: Mapping, prefix: str = "") -> dict:
 
 
 def check_workdir(workdir: str, config,
-                  horizon_users: Sequence[str] = ()) -> None:
+                  horizon_users: Sequence[str] = (),
+                  auto_fields: Mapping[str, str] | None = None) -> None:
   """Raises :class:`RunDirError` unless ``workdir`` can hold this run.
 
   Writes nothing that stays: a probe file is created and removed. A workdir
   whose ``config.json`` differs from ``config`` in a field outside
-  :data:`RESUMABLE_FIELDS` belongs to another run.
+  :data:`RESUMABLE_FIELDS` and :data:`MACHINE_FIELDS` belongs to another
+  run.
 
   Args:
     workdir: the run directory.
-    config: the run's config.
+    config: the run's config, as given (``'auto'`` unresolved).
     horizon_users: what in the run is sized or scheduled by
       ``num_train_steps`` (``mrn_jax.config.horizon_users``); if any,
       ``num_train_steps`` may not change either: a linear schedule would
       jump, a buffer would change size.
+    auto_fields: the fields of :data:`MACHINE_FIELDS` that ``config`` leaves
+      to the machine, each with what it resolves to here
+      (``mrn_jax.config.auto_fields``); each must equal the stored run's.
   """
   if not workdir:
     raise RunDirError("--workdir is empty")
@@ -109,9 +120,17 @@ def check_workdir(workdir: str, config,
     raise RunDirError(f"{path} is unreadable ({e}); move it away or use a "
                       "new workdir") from None
   ours = _flatten(json.loads(config.to_json_best_effort()))
+  for field, here in (auto_fields or {}).items():
+    there = saved.get(field, "auto")
+    if there not in ("auto", here):
+      raise RunDirError(
+          f"workdir {workdir} holds a run of {field}={there!r}, and 'auto' "
+          f"resolves to {here!r} on this machine; set --config.{field}="
+          f"{there} to resume at the run's precision (or --config.{field}="
+          f"{here} to change it), or use a new workdir")
   diffs = [f"{k}={ours[k]!r} here, {saved[k]!r} there"
            for k in ours if k in saved and k not in RESUMABLE_FIELDS
-           and saved[k] != ours[k]]
+           and k not in MACHINE_FIELDS and saved[k] != ours[k]]
   if diffs:
     raise RunDirError(
         f"workdir {workdir} holds a run of another config ("

@@ -563,7 +563,9 @@ def train(config, workdir: str, *, progress_bar=None,
   from mrn_jax import checkpoint, logger as logger_lib, watchdog as wd_lib
 
   config_lib.validate(config)
-  logger_lib.check_workdir(workdir, config, config_lib.horizon_users(config))
+  logger_lib.check_workdir(workdir, config, config_lib.horizon_users(config),
+                           config_lib.auto_fields(config))
+  config = config_lib.resolved(config)  # trained with and stored resolved
   if config_lib.algorithm(config).on_policy:
     from mrn_jax.ppo.trainer import PPOTrainer  # lazy: it imports this
     trainer = PPOTrainer(config)

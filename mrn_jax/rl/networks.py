@@ -84,8 +84,9 @@ def cpu_has_native_bf16() -> bool:
   return bool(flags & {"amx_bf16", "avx512_bf16"})
 
 
-def resolve_matmul_dtype(name: str) -> Any:
-  """The matmul input dtype for ``sac.matmul_dtype`` (None means float32).
+def matmul_dtype_name(name: str) -> str:
+  """``sac.matmul_dtype`` as this machine resolves it: 'float32' or
+  'bfloat16'.
 
   ``'auto'`` is bfloat16 on a CPU backend whose CPU has native bf16 matmuls
   (:func:`cpu_has_native_bf16`), where the SAC update runs about 2× faster
@@ -98,7 +99,13 @@ def resolve_matmul_dtype(name: str) -> Any:
   if name == "auto":
     fast = jax.default_backend() == "cpu" and cpu_has_native_bf16()
     name = "bfloat16" if fast else "float32"
-  return {"float32": None, "bfloat16": jnp.bfloat16}[name]
+  return name
+
+
+def resolve_matmul_dtype(name: str) -> Any:
+  """The matmul input dtype for ``sac.matmul_dtype`` (None means float32;
+  ``'auto'``: :func:`matmul_dtype_name`)."""
+  return {"float32": None, "bfloat16": jnp.bfloat16}[matmul_dtype_name(name)]
 
 
 def dense(size: int, kernel_init: Callable, matmul_dtype: Any = None):
