@@ -9,6 +9,8 @@ uninterrupted run started alongside it.
 
 import json
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -206,14 +208,21 @@ def test_watchdog_dumps_stacks_of_a_chunk_blocked_in_xla(tmp_path,
   start = time.monotonic()
   train.train(_probe(num_train_steps=400, watchdog_min_s=2.0,
                      watchdog_factor=5.0), workdir)
-  assert fired == [wd_lib.EXIT_CODE]
+  assert fired == [75]  # the exit code the README and the CLI promise
   assert time.monotonic() - start < 100
   text = open(os.path.join(workdir, "stall-300.txt")).read()
   assert "train chunk of steps 300-400" in text
   assert "== Python stacks (all threads) ==" in text
   assert "in train" in text  # the main thread, waiting on XLA
   assert "Thread 0x" in text  # faulthandler's thread headers
-  assert "LWP" in text or "gdb not found" in text  # native stacks
+  native = text.split("== native stacks (gdb) ==", 1)[1]
+  if shutil.which("gdb") and shutil.which("timeout"):
+    # gdb's backtrace of every thread: thread headers and numbered frames
+    assert f"(process {os.getpid()}) detached" in native, native[-2000:]
+    assert "LWP" in native and re.search(r"^#0 ", native, re.M), native[:2000]
+    assert len(re.findall(r"^Thread \d+ ", native, re.M)) > 1, native[:2000]
+  else:
+    assert "gdb not found" in native
 
 
 def test_watchdog_deadlines_follow_the_median_per_kind():

@@ -101,18 +101,33 @@ def test_pbrl_run_learns_and_spends_exactly_its_label_budget(tmp_path, module):
     # N = 50: two bilevel steps per 100-step chunk while labels remain (the
     # chunks from 200 to 800), none once the session at 900 spent the budget.
     assert meta_steps[2:9] == [2] * 7 and meta_steps[9:] == [0] * 21
-    assert _value(rows[3], "meta/outer_loss") > 0
+    # What the bilevel steps do to ψ (one Adam step each, the only updates
+    # of ψ between sessions): test_train_invariants.py.
   else:
     assert _value(rows[-1], "meta/steps") is None
 
 
-def test_skip_teacher_never_exceeds_the_budget(tmp_path):
+def test_skip_teacher_never_exceeds_the_budget(tmp_path, monkeypatch):
+  """B-Pref's skip rule (no label when both segments' returns are below
+  ε_skip × margin) skips every pair on the probe with ε_skip = 0.1, whose
+  returns are negative: the threshold, a tenth of a segment's mean return,
+  is above them all. With ε_skip = 1 the threshold is the mean return
+  itself: some pairs are skipped, most labelled, and the budget of 12 (five
+  queries a session) is met exactly."""
+  monkeypatch.setitem(reward.teachers.TEACHERS, "skip",
+                      reward.teachers.TeacherSpec(eps_skip=1.0))
   config = _probe(pebble, **{"reward.teacher": "skip",
                              "reward.max_feedback": 12,
                              "num_train_steps": 800})
   final = train.train(config, str(tmp_path))
-  assert final["pbrl/total_feedback"] <= 12
-  assert final["pbrl/labelled_pairs"] == final["pbrl/total_feedback"]
+  assert final["pbrl/total_feedback"] == 12
+  assert final["pbrl/labelled_pairs"] == 12
+  rows = _rows(str(tmp_path))
+  labelled = [_value(r, "pbrl/labelled") for r in rows]
+  per_session = [n for n in labelled if n is not None]
+  assert sum(per_session) == 12 and len(per_session) >= 3, per_session
+  assert all(0 <= n <= 5 for n in per_session), per_session
+  assert any(n < 5 for n in per_session[:2]), per_session  # skipped pairs
 
 
 @pytest.mark.parametrize("module", [surf, rune], ids=["surf", "rune"])
