@@ -12,7 +12,12 @@ Examples::
       --config.reward.teacher=mistake --config.reward.feed_type=2
 
 Exit codes: 0 done; 1 a NaN/Inf stopped the run (the last good checkpoint is
-kept); 2 bad input (config, workdir, checkpoint), before compiling; 75 the
+kept); 2 bad input or a machine that cannot run it (config, flags, workdir,
+checkpoint, label file, a taken ``human.port``, an unreachable coordinator,
+no off-screen renderer), in one line and before compiling, or a person's
+pairs that could not be rendered (after a checkpoint; the labels given are
+kept); 3 (``--distributed``) another process stopped, named in the message,
+and this one stopped with a checkpoint at its next chunk boundary; 75 the
 watchdog found a stalled call (stacks in ``<workdir>/stall-<step>.txt``;
 relaunch to resume); 130/143 SIGINT/SIGTERM, after a checkpoint at the next
 chunk boundary (relaunch to resume). ``--verbosity=0`` shows the INFO logs
@@ -45,6 +50,10 @@ _NUM_PROCESSES = flags.DEFINE_integer("num_processes", 0,
                                       "environment)")
 _PROCESS_ID = flags.DEFINE_integer("process_id", -1, "this process's id "
                                    "(-1: from the environment)")
+_COORDINATOR_TIMEOUT = flags.DEFINE_float(
+    "coordinator_timeout", 300.0, "seconds to wait for the coordinator and "
+    "the other processes to join; also how long a failed process waits for "
+    "the others to stop")
 _CACHE = flags.DEFINE_string(
     "compilation_cache", os.path.expanduser("~/.cache/mrn_jax/xla"),
     "persistent XLA compilation cache directory ('' disables it)")
@@ -83,24 +92,52 @@ def _run(argv):
   if _CACHE.value:
     jax.config.update("jax_compilation_cache_dir", _CACHE.value)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-  from mrn_jax import checkpoint, config as config_lib, hosts, logger
-  from mrn_jax import summary, train
+  from mrn_jax import config as config_lib, hosts
   config, workdir = _CONFIG.value, _WORKDIR.value
   try:
     config_lib.validate(config)
   except config_lib.ConfigError as e:
     _fail(e, 2)
-  process, num_processes = 0, 1
-  if _DISTRIBUTED.value or _COORDINATOR.value:
+  if not (_DISTRIBUTED.value or _COORDINATOR.value):
+    code, message, final = _train(config, workdir)
+    _exit(code, message, config, final, workdir)
+    return
+  try:
     process, num_processes = hosts.initialize(
-        _COORDINATOR.value, _NUM_PROCESSES.value, _PROCESS_ID.value)
-    try:
-      config = hosts.process_config(config, process, num_processes)
-    except ValueError as e:
-      _fail(e, 2)
+        _COORDINATOR.value, _NUM_PROCESSES.value, _PROCESS_ID.value,
+        _COORDINATOR_TIMEOUT.value)
+  except hosts.HostsError as e:
+    _fail(e, 2)
+  code, message, final = 2, None, None
+  try:
+    config = hosts.process_config(config, process, num_processes)
+  except ValueError as e:
+    message = str(e)
+  else:
     workdir = hosts.process_workdir(workdir, process, num_processes)
     print(f"mrn_jax: process {process} of {num_processes}: seeds "
           f"{config.seed}-{config.seed + config.num_seeds - 1}", flush=True)
+    code, message, final = _train(config, workdir, hosts.failed_peer,
+                                  catch_all=True)
+  failure = hosts.finish(code, message or "done",
+                         None if code == 0 else _COORDINATOR_TIMEOUT.value)
+  if code == 0 and failure:
+    code, message = 3, (f"{failure}; this process's seeds are done, in "
+                        f"{workdir}")
+  _exit(code, message, config, final, workdir)
+  if process == 0 and num_processes > 1:
+    print(f"mrn_jax: all {num_processes} processes are done; runs in "
+          f"{_WORKDIR.value}/process_*", flush=True)
+
+
+def _train(config, workdir, stop_when=None, catch_all=False):
+  """Runs ``train.train``; returns ``(exit code, message, final metrics)``,
+  the message (one line) being ``None`` when the run is done.
+
+  With ``catch_all`` any other exception is exit 1 with its traceback on
+  stderr (the other processes of a distributed run must hear of it)."""
+  import jax
+  from mrn_jax import checkpoint, config as config_lib, logger, render, train
   from mrn_jax.rl import networks
   dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
   dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
@@ -108,20 +145,36 @@ def _run(argv):
         f"steps, {dtype} matmuls (sac.matmul_dtype={config.sac.matmul_dtype}),"
         f" workdir {workdir}", flush=True)
   try:
-    final = train.train(config, workdir)
+    return 0, None, train.train(config, workdir, stop_when=stop_when)
   except (config_lib.ConfigError, logger.RunDirError,
-          checkpoint.CheckpointError) as e:
-    _fail(e, 2)  # bad input, found before compiling
+          checkpoint.CheckpointError, render.RenderError,
+          train.LabellingFailed) as e:
+    return 2, str(e), None  # bad input, found before compiling
   except train.NonFiniteError as e:
-    _fail(e, 1)
+    return 1, str(e), None
   except train.Interrupted as e:
-    print(f"mrn_jax: {e}", file=sys.stderr, flush=True)
-    sys.exit(128 + e.signum)  # 130 for SIGINT, 143 for SIGTERM
-  print(summary.format_summary(config, final, workdir), flush=True)
-  hosts.barrier("mrn-train: every process's seeds are done")
-  if num_processes > 1 and process == 0:
-    print(f"mrn_jax: all {num_processes} processes are done; runs in "
-          f"{_WORKDIR.value}/process_*", flush=True)
+    return 128 + e.signum, str(e), None  # 130 SIGINT, 143 SIGTERM
+  except train.Stopped as e:
+    return 3, str(e), None
+  except Exception as e:  # pylint: disable=broad-except
+    if not catch_all:
+      raise
+    import traceback
+    traceback.print_exc()
+    return 1, f"{type(e).__name__}: {e}", None
+
+
+def _exit(code: int, message, config, final, workdir) -> None:
+  """Prints the summary (code 0) or the one line of a failure, and exits
+  with ``code`` unless it is 0."""
+  from mrn_jax import summary
+  if code == 0:
+    print(summary.format_summary(config, final, workdir), flush=True)
+    return
+  if code in (130, 143):  # a requested stop, not an error
+    print(f"mrn_jax: {message}", file=sys.stderr, flush=True)
+    sys.exit(code)
+  _fail(message, code)
 
 
 def _fail(error, code: int):

@@ -309,9 +309,13 @@ class RewardPhases:
       return
     from mrn_jax.human import teacher
     h = self.config.human
-    self.human = teacher.HumanTeacher(
-        workdir, self.config.task, host=h.host, port=h.port,
-        width=h.video_width, height=h.video_height, fps=h.fps)
+    try:
+      self.human = teacher.HumanTeacher(
+          workdir, self.config.task, host=h.host, port=h.port,
+          width=h.video_width, height=h.video_height, fps=h.fps)
+    except OSError as e:  # the port was taken since train() checked it
+      raise config_lib.ConfigError(
+          train_lib.port_error(self.config, e)) from None
     self.should_stop, self.before_session = should_stop, before_session
 
   def close(self) -> None:

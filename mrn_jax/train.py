@@ -41,7 +41,7 @@ import optax
 from mrn_jax import config as config_lib
 from mrn_jax import devices as devices_lib, envs, evaluation, replay
 from mrn_jax import seeds as seeds_lib
-from mrn_jax.human.teacher import LabellingInterrupted
+from mrn_jax.human.teacher import LabellingFailed, LabellingInterrupted
 from mrn_jax.rl import sac as sac_lib
 
 NUM_RECENT_RETURNS = 10  # training episodes averaged for the teacher's margin
@@ -418,6 +418,18 @@ class Interrupted(Exception):
                      "the same command to resume")
 
 
+class Stopped(Exception):
+  """``train``'s ``stop_when`` gave a reason: a checkpoint was written at a
+  chunk boundary."""
+
+  def __init__(self, reason: str, step: int, checkpoint_dir: str):
+    self.reason, self.step = reason, step
+    saved = (f"checkpoint of step {step} in {checkpoint_dir}" if step else
+             "nothing trained yet, nothing saved")
+    super().__init__(f"{reason}; stopped here with a {saved}" if step else
+                     f"{reason}; stopped, {saved}")
+
+
 class _StopSignals:
   """Turns the first SIGINT/SIGTERM into a flag the loop reads at the next
   chunk boundary; a second one stops at once (the default action)."""
@@ -484,10 +496,25 @@ def _unbatched_env(task: str, overrides_json: str):
   return envs.make(task, **json.loads(overrides_json))
 
 
-def write_video(trainer, ts, workdir: str, step: int, log) -> str:
+def write_video(trainer, ts, workdir: str, step: int, log) -> str | None:
   """``<workdir>/videos/step_<step>.mp4``: ``video_episodes`` episodes of
   seed 0's deterministic policy, the true return (and success) on each
-  frame; a preview (every 4th frame, half size) goes to TensorBoard."""
+  frame; a preview (every 4th frame, half size) goes to TensorBoard.
+
+  Returns the video's path, or ``None`` when it could not be written: that
+  is a one-line warning, and the run goes on (:func:`train` checked that a
+  renderer can be made before it compiled anything).
+  """
+  try:
+    return _write_video(trainer, ts, workdir, step, log)
+  except Exception as e:  # pylint: disable=broad-except
+    cause = " ".join(str(e).split())
+    print(f"warning: no video at step {step} ({type(e).__name__}: {cause});"
+          " training goes on", file=sys.stderr, flush=True)
+    return None
+
+
+def _write_video(trainer, ts, workdir: str, step: int, log) -> str:
   from mrn_jax import render
   config = trainer.config
   env = _unbatched_env(config.task, json.dumps(
@@ -536,8 +563,48 @@ def _compile(trainer: Trainer, ts: TrainState, step: int, watchdog) -> None:
   _say(f" done in {time.perf_counter() - start:.1f} s")
 
 
+def check_machine(config, workdir: str) -> None:
+  """What a run needs beyond its config, checked before anything is built
+  or compiled: an off-screen renderer (``video_frequency``, a person's
+  pairs) and, for a person's run, a readable label log and a free port.
+
+  Raises:
+    render.RenderError: no renderer can be made (the message says what to
+      install).
+    logger.RunDirError: the run directory's labels.jsonl is damaged.
+    config.ConfigError: ``human.port`` is taken.
+  """
+  from mrn_jax import logger as logger_lib
+  human = (config_lib.is_pbrl(config) and
+           config.reward.teacher == config_lib.HUMAN_TEACHER)
+  if config.get("video_frequency") or human:
+    from mrn_jax import render
+    render.check_renderer(config.task)
+  if not human:
+    return
+  from mrn_jax.human import labels, server
+  try:
+    labels.LabelLog(labels.log_path(workdir))  # reads every record
+  except (OSError, labels.LabelLogError) as e:
+    raise logger_lib.RunDirError(
+        f"{e}; fix that line or move the file away") from None
+  try:
+    server.check_address(config.human.host, config.human.port)
+  except OSError as e:
+    raise config_lib.ConfigError(port_error(config, e)) from None
+
+
+def port_error(config, error: OSError) -> str:
+  """The one line for a label server's address that cannot be bound."""
+  h = config.human
+  return (f"config.human.port: {h.host}:{h.port} cannot be bound "
+          f"({error.strerror or error}); choose another port, or 0 for any "
+          "free one")
+
+
 def train(config, workdir: str, *, progress_bar=None,
-          on_log: Callable | None = None) -> dict:
+          on_log: Callable | None = None,
+          stop_when: Callable[[], str | None] | None = None) -> dict:
   """Runs a whole experiment and writes its run directory.
 
   A relaunch on the same workdir resumes from the last readable checkpoint
@@ -549,6 +616,8 @@ def train(config, workdir: str, *, progress_bar=None,
     workdir: run directory (config.json, metrics.csv, tb/, checkpoints/).
     progress_bar: overrides ``config.progress_bar``.
     on_log: optional callback ``(step, metrics)`` after every log row.
+    stop_when: optional, polled at every chunk boundary; a reason (a
+      string) stops the run there with a checkpoint (:class:`Stopped`).
 
   Returns:
     The last logged metrics (with the final evaluation); with ``num_seeds``
@@ -557,7 +626,12 @@ def train(config, workdir: str, *, progress_bar=None,
   Raises:
     config.ConfigError, logger.RunDirError, checkpoint.CheckpointError: bad
       input, before anything is compiled or written.
+    render.RenderError: no renderer for the run's videos or a person's
+      pairs, before anything is compiled.
     NonFiniteError: a NaN/Inf; the last good checkpoint is kept.
+    LabellingFailed: a person's pairs could not be rendered; a checkpoint
+      was written, the labels given are kept.
+    Stopped: ``stop_when`` gave a reason; a checkpoint was written.
     Interrupted: SIGINT/SIGTERM, after writing a checkpoint.
   """
   from mrn_jax import checkpoint, logger as logger_lib, watchdog as wd_lib
@@ -565,6 +639,7 @@ def train(config, workdir: str, *, progress_bar=None,
   config_lib.validate(config)
   logger_lib.check_workdir(workdir, config, config_lib.horizon_users(config),
                            config_lib.auto_fields(config))
+  check_machine(config, workdir)
   config = config_lib.resolved(config)  # trained with and stored resolved
   if config_lib.algorithm(config).on_policy:
     from mrn_jax.ppo.trainer import PPOTrainer  # lazy: it imports this
@@ -619,6 +694,11 @@ def train(config, workdir: str, *, progress_bar=None,
         if step > 0:
           ckpt.save(step, ts)
         raise Interrupted(stop.received, step, ckpt.directory)
+      reason = None if stop_when is None else stop_when()
+      if reason:
+        if step > 0:
+          ckpt.save(step, ts)
+        raise Stopped(reason, step, ckpt.directory)
       extra = [{} for _ in trainer.seeds]
       if trainer.pbrl is not None:
         try:
@@ -626,6 +706,12 @@ def train(config, workdir: str, *, progress_bar=None,
             ts, extra = trainer.pbrl.before_chunk(ts, step)
         except LabellingInterrupted:
           continue  # the stop above saves the checkpoint; labels are kept
+        except LabellingFailed as e:  # the page and the console were told
+          if step > 0:
+            ckpt.save(step, ts)
+          raise LabellingFailed(
+              f"{e}; checkpoint of step {step} in {ckpt.directory}, the "
+              "labels given are in labels.jsonl; relaunch to resume") from None
       start = time.perf_counter()
       end = step + config.log_frequency
       with watchdog.watch(_chunk_kind(config, step), step,

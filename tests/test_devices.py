@@ -4,9 +4,11 @@ each runs in a subprocess. (Seeds and envs over devices: tests/test_seeds.py.)
 
 import csv
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -16,6 +18,9 @@ from mrn_jax import hosts
 pytestmark = pytest.mark.xdist_group("devices")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The test run's compilation cache (tests/conftest.py): the test of a failed
+# process compiles what the test before it did.
+_CACHE = "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", "")
 
 
 def _env(**extra):
@@ -54,7 +59,7 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=400", "--config.eval_frequency=200",
-            "--config.sac.matmul_dtype=float32", "--compilation_cache="]
+            "--config.sac.matmul_dtype=float32", _CACHE]
   cli = [sys.executable, os.path.join(ROOT, "experiments", "train.py")]
   port = _free_port()
   procs = [subprocess.Popen(
@@ -90,6 +95,58 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
                                  rtol=1e-2, atol=1e-3, err_msg=f"{key} {name}")
       compared += 1
   assert compared >= 80
+
+
+def _wait_for_row(workdir, step, procs, timeout=300):
+  """Returns once ``workdir``'s metrics.csv has the row of ``step``."""
+  deadline = time.monotonic() + timeout
+  while time.monotonic() < deadline:
+    assert all(p.poll() is None for p in procs), "a process ended early"
+    try:
+      if any(s == step for s, _ in _rows(workdir)):
+        return
+    except (OSError, KeyError, ValueError):
+      pass
+    time.sleep(0.2)
+  raise AssertionError(f"no row of step {step} in {workdir}")
+
+
+def test_a_failed_process_stops_the_others_with_its_name(tmp_path):
+  """Process 1 of 2 is stopped (SIGTERM, exit 143) after step 200: it saves
+  its checkpoint and says so to the others; process 0 stops at its next
+  chunk boundary with a checkpoint, naming process 1 and its exit (exit 3),
+  instead of training on and waiting at the final barrier for ever."""
+  common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
+            ":probe", "--config.num_seeds=2", "--config.seed=5",
+            "--config.num_train_steps=100000", "--config.eval_frequency=200",
+            "--config.replay_capacity=400",  # the programs of the test above
+            "--config.sac.matmul_dtype=float32", _CACHE]
+  cli = [sys.executable, os.path.join(ROOT, "experiments", "train.py")]
+  port = _free_port()
+  workdir = tmp_path / "multi"
+  procs = [subprocess.Popen(
+      cli + common + ["--workdir", str(workdir),
+                      f"--coordinator=127.0.0.1:{port}",
+                      "--num_processes=2", f"--process_id={i}"],
+      cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+      text=True) for i in range(2)]
+  try:
+    _wait_for_row(workdir / "process_1", 200, procs)
+    procs[1].send_signal(signal.SIGTERM)
+    outputs = [p.communicate(timeout=120)[0] for p in procs]
+  finally:
+    for p in procs:
+      if p.poll() is None:
+        p.kill()
+  assert procs[1].returncode == 143, outputs[1][-3000:]
+  assert procs[0].returncode == 3, outputs[0][-3000:]
+  last = outputs[0].strip().splitlines()[-1]
+  assert last.startswith("error: process 1 of 2 stopped (exit 143: "), last
+  assert "checkpoint" in last, last
+  for i in range(2):  # each stopped with a checkpoint, far from the end
+    steps = sorted(int(s) for s in os.listdir(
+        workdir / f"process_{i}" / "checkpoints") if s.isdigit())
+    assert steps and 200 <= steps[-1] < 100000, (i, steps)
 
 
 def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):

@@ -2,6 +2,8 @@
 physics positions, and the config checks (no browser here; see
 tests/test_label_browser.py and tests/test_person_run.py)."""
 
+import os
+
 import jax
 import numpy as np
 import pytest
@@ -174,3 +176,88 @@ def test_a_metaworld_pairs_videos_show_each_segments_own_scene(tmp_path):
       assert where.sum() > 20
       err_own = np.abs(video - own)[where].mean()
       assert err_own < 0.3 * np.abs(video - wrong)[where].mean()
+
+
+def _api(url, path, body=None):
+  """The label server's JSON API at the page's ``url`` (with its token)."""
+  import json
+  import urllib.error
+  import urllib.parse
+  import urllib.request
+  parts = urllib.parse.urlsplit(url)
+  token = urllib.parse.parse_qs(parts.query)["token"][0]
+  data = None if body is None else json.dumps(body).encode()
+  request = urllib.request.Request(
+      f"{parts.scheme}://{parts.netloc}{path}", data=data,
+      headers={"X-Label-Token": token, "Content-Type": "application/json"})
+  try:
+    with urllib.request.urlopen(request, timeout=10) as f:
+      return f.status, json.loads(f.read())
+  except urllib.error.HTTPError as e:
+    return e.code, json.loads(e.read())
+
+
+def test_a_render_failure_reaches_the_page_and_the_console_and_stops(
+    tmp_path, monkeypatch):
+  """The renderer fails on a session's second pair, after the person has
+  labelled the first: the page's state says why, the console gets one line
+  with the cause, ``label`` raises at once instead of waiting for pairs that
+  will never come, and the first pair's label stays in labels.jsonl."""
+  import threading
+  import time
+  from mrn_jax import envs, render
+  from mrn_jax.human import teacher as teacher_lib
+  labelled = threading.Event()
+  calls = []
+
+  def render_pair(task, qpos0, qpos1, folder, stem, *args, **kwargs):
+    calls.append(stem)
+    if len(calls) == 2:  # the second pair, once the first is labelled
+      labelled.wait(30)
+      raise render.RenderError("cannot create an off-screen OpenGL context "
+                               "(MUJOCO_GL='egl': EGL_BAD_ALLOC)")
+    for side in (0, 1):  # stand-in videos: the page is not played here
+      with open(os.path.join(folder, f"{stem}_{side}.mp4"), "wb") as f:
+        f.write(b"mp4")
+
+  monkeypatch.setattr(render, "segment_pair_videos", render_pair)
+  said = []
+  person = teacher_lib.HumanTeacher(str(tmp_path), "cheetah_run",
+                                    say=said.append, width=32, height=24)
+  nq = envs.make("cheetah_run").mj_model.nq
+  pairs = {f: np.zeros((3, 2, nq if f.startswith("render") else 1),
+                       np.float32) for f in teacher_lib.PAIR_FIELDS}
+  outcome = {}
+
+  def label():
+    try:
+      outcome["labels"] = person.label(0, pairs, {"labels_left": 3})
+    except Exception as e:  # pylint: disable=broad-except
+      outcome["error"] = e
+
+  thread = threading.Thread(target=label, daemon=True)
+  try:
+    thread.start()
+    deadline = time.monotonic() + 30
+    while _api(person.url, "/api/next")[1].get("pair") is None:
+      assert time.monotonic() < deadline, "pair 0 was never published"
+      time.sleep(0.05)
+    status, _ = _api(person.url, "/api/label",
+                     {"session": 0, "pair": 0, "label": "left"})
+    assert status == 200
+    labelled.set()
+    thread.join(10)
+    assert not thread.is_alive(), "label() still waits for unrendered pairs"
+    state = _api(person.url, "/api/state")[1]
+  finally:
+    person.close()
+  error = outcome.get("error")
+  assert isinstance(error, teacher_lib.LabellingFailed), outcome
+  assert str(error).startswith("rendering pair 1 of session 0 failed: "
+                               "RenderError: cannot create an off-screen")
+  assert state["status"] == "failed"
+  assert "EGL_BAD_ALLOC" in state["failure"], state
+  failed = [line for line in said if "failed" in line]
+  assert len(failed) == 1 and "\n" not in failed[0], said
+  assert "pair 1 of session 0" in failed[0] and "EGL_BAD_ALLOC" in failed[0]
+  assert [(r["pair"], r["label"]) for r in person.log.load()] == [(0, "left")]

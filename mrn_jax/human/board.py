@@ -57,6 +57,7 @@ class LabelBoard:
     self._session: _Session | None = None
     self._curve: tuple[str, int] | None = None
     self._closed = False
+    self._failure: str | None = None
 
   def open_session(self, session: int, num_pairs: int, info: dict) -> None:
     """Starts asking for ``num_pairs`` labels; replaces any earlier session.
@@ -153,11 +154,18 @@ class LabelBoard:
     return {"labels_left": None if left is None else left - s.labels_used(),
             "pairs_remaining": len(s.unlabelled())}
 
+  def fail(self, reason: str) -> None:
+    """Says on the page that the run stopped (``reason``, one line): no
+    pair is asked any more, and ``wait_for_labels`` raises."""
+    with self._cond:
+      self._failure = reason
+      self._cond.notify_all()
+
   def next_pair(self) -> dict | None:
     """The lowest-numbered ready pair with no label, or ``None``."""
     with self._cond:
       s = self._session
-      if s is None:
+      if s is None or self._failure is not None:
         return None
       for pair in s.unlabelled():
         if pair in s.videos:
@@ -175,22 +183,24 @@ class LabelBoard:
       return s.videos[pair][side]
 
   def state(self) -> dict:
-    """What the page shows: session, progress, budget, model accuracy."""
+    """What the page shows: session, progress, budget, model accuracy, and
+    ``failure``: why the run stopped (:meth:`fail`), or ``None``."""
     with self._cond:
       curve = self._curve[1] if self._curve else None
       s = self._session
       if s is None:
         return {"session": None, "status": "idle", "waiting": False,
-                "curve": curve, "info": {}}
+                "curve": curve, "info": {}, "failure": self._failure}
       unlabelled = s.unlabelled()
       ready = [p for p in unlabelled if p in s.videos]
-      status = ("labelling" if ready else "rendering" if unlabelled
-                else "idle")
+      status = ("failed" if self._failure is not None else "labelling"
+                if ready else "rendering" if unlabelled else "idle")
       return {"session": s.number, "num_pairs": s.num_pairs,
               "pairs_ready": len(s.videos), "pairs_labelled": len(s.labels),
               "accuracy": s.info.get("accuracy"), "status": status,
-              "waiting": bool(unlabelled), "curve": curve,
-              "info": dict(s.info), **self._counts(s)}
+              "waiting": bool(unlabelled) and self._failure is None,
+              "curve": curve, "info": dict(s.info),
+              "failure": self._failure, **self._counts(s)}
 
   def wait_for_labels(self, session: int, timeout: float | None = None,
                       pairs=None) -> dict[int, float | None]:
@@ -202,7 +212,8 @@ class LabelBoard:
 
     Raises:
       TimeoutError: ``timeout`` seconds passed first.
-      RuntimeError: the board was closed while waiting.
+      RuntimeError: the board was closed, or failed (:meth:`fail`), while
+        waiting.
       ValueError: ``session`` is not the open session.
     """
     deadline = None if timeout is None else time.monotonic() + timeout
@@ -212,6 +223,8 @@ class LabelBoard:
       while any(p not in s.labels for p in wanted):
         if self._closed:
           raise RuntimeError("the label server was closed")
+        if self._failure is not None:
+          raise RuntimeError(self._failure)
         if self._session is not s:
           raise RuntimeError(f"session {session} was replaced")
         left = None if deadline is None else deadline - time.monotonic()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 import secrets
+import socket
 import threading
 from http.server import ThreadingHTTPServer
 
@@ -34,6 +35,16 @@ class _HTTPServer(ThreadingHTTPServer):
     self.board = board
     self.token = token
     super().__init__(address, LabelHandler)
+
+
+def check_address(host: str, port: int) -> None:
+  """Raises ``OSError`` when ``(host, port)`` cannot be bound now (a port
+  taken by another program); port 0 (any free one) always can."""
+  if port == 0:
+    return
+  with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server
+    s.bind((host, port))
 
 
 class LabelServer:
@@ -114,6 +125,11 @@ class LabelServer:
       RuntimeError: the server was closed while waiting.
     """
     return self.board.wait_for_labels(session, timeout, pairs)
+
+  def fail(self, reason: str) -> None:
+    """Shows on the page that the run stopped, and why (one line); no pair
+    is asked any more."""
+    self.board.fail(reason)
 
   def set_curve(self, png_path: str) -> None:
     """Shows this learning-curve image on the page (call after a session)."""

@@ -11,6 +11,10 @@ program (:func:`mrn_jax.reward.make_human_session`) and hands them to
    rendered, so the person labels the first pairs while the rest render;
 3. waits until every pair has a label (left, right, equal) or was skipped.
 
+If a pair cannot be rendered, the page says so (the cause, in one line), the
+console gets the same line and :meth:`HumanTeacher.label` raises
+:class:`LabellingFailed` at once: the trainer then stops with a checkpoint.
+
 Every label is appended to ``<workdir>/labels.jsonl`` by the server as it
 is given, so a crash or relaunch loses none: labels already there for the
 session are not asked again. Skipped pairs cost no budget, as with the
@@ -84,6 +88,11 @@ class LabellingInterrupted(Exception):
   """The run was asked to stop while it waited for labels."""
 
 
+class LabellingFailed(RuntimeError):
+  """A session's pairs could not be rendered: the person was told on the
+  page, the labels given so far are in labels.jsonl."""
+
+
 def session_dir(workdir: str, session: int) -> str:
   """Where a session's pairs and videos live (``labels.pair_video_paths``)."""
   return os.path.dirname(labels.pair_video_paths(workdir, session, 0)[0])
@@ -135,6 +144,13 @@ def write_curve(workdir: str, path: str, metric: str = "eval/episode_return"
   return True
 
 
+def failure_line(session: int, pair: int, error: Exception) -> str:
+  """One line: which pair could not be rendered, and why."""
+  cause = " ".join(str(error).split()) or "(no message)"
+  return (f"rendering pair {pair} of session {session} failed: "
+          f"{type(error).__name__}: {cause}")
+
+
 class HumanTeacher:
   """Serves query pairs to a person in a browser and returns the labels.
 
@@ -164,6 +180,7 @@ class HumanTeacher:
       f.write(self.url + "\n")
     self.curve_path = os.path.join(workdir, "labelling", "curve.png")
     self._jobs: queue.Queue = queue.Queue()
+    self._failure: str | None = None  # why rendering stopped, if it did
     self._render_thread = threading.Thread(target=self._render_jobs,
                                            daemon=True, name="render-pairs")
     self._render_thread.start()
@@ -179,6 +196,10 @@ class HumanTeacher:
       info: shown on the page (labels left, the reward model's accuracy).
       should_stop: polled while waiting; True raises
         :class:`LabellingInterrupted` (the labels given so far are kept).
+
+    Raises:
+      LabellingFailed: a pair could not be rendered (the page and the
+        console say why; the labels given so far are kept).
 
     Returns:
       ``(pairs, label (P,) float32, valid (P,) bool)``: the pairs labelled
@@ -204,11 +225,16 @@ class HumanTeacher:
         break
       except TimeoutError:
         pass
+      except RuntimeError:
+        if self._failure is None:
+          raise
+      self._check_rendering()
       if should_stop():
         raise LabellingInterrupted(f"stopped while waiting for the labels "
                                    f"of session {session}")
     while not rendered.is_set():  # the last pairs' videos are written
       rendered.wait(0.5)
+      self._check_rendering()
       if should_stop():
         raise LabellingInterrupted(f"stopped while rendering session "
                                    f"{session}")
@@ -220,27 +246,41 @@ class HumanTeacher:
              f"{time.monotonic() - start:.0f} s")
     return pairs, label, valid
 
+  def _check_rendering(self) -> None:
+    """Raises :class:`LabellingFailed` once rendering has stopped."""
+    if self._failure is None and not self._render_thread.is_alive():
+      self._failure = "the render thread stopped"
+    if self._failure is not None:
+      raise LabellingFailed(self._failure)
+
   def _render_jobs(self) -> None:
     """The render thread: one for the run, since a GL context stays with
-    the thread that made it current (EGL)."""
+    the thread that made it current (EGL). A failure stops it, after the
+    page and the console were told (:func:`failure_line`)."""
     while True:
       job = self._jobs.get()
       if job is None:
         return
       session, pairs, rendered = job
+      pair = [0]  # the pair being rendered, for the message
       try:
-        self._render(session, pairs)
-      except Exception as e:  # shown in the terminal; the page waits
-        self.say(f"rendering session {session} failed: {e!r}")
-        raise
+        self._render(session, pairs, pair)
+      except Exception as e:  # pylint: disable=broad-except
+        self._failure = failure_line(session, pair[0], e)
+        self.server.fail(self._failure)
+        self.say(f"error: {self._failure}")
+        return
       finally:
         rendered.set()
 
-  def _render(self, session: int, pairs: dict) -> None:
-    """Renders each pair (unless its videos exist) and publishes it."""
+  def _render(self, session: int, pairs: dict, pair=None) -> None:
+    """Renders each pair (unless its videos exist) and publishes it;
+    ``pair[0]`` is the pair being rendered."""
     from mrn_jax import render
     width, height = self.size
     for i in range(len(pairs["obs0"])):
+      if pair is not None:
+        pair[0] = i
       if self.log.has(session, i):  # labelled before a relaunch
         continue
       paths = labels.pair_video_paths(self.workdir, session, i)

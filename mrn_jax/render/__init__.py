@@ -28,13 +28,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from mrn_jax.render.episodes import (Rollout, episode_lines, policy_episodes,
                                      rollout)
 from mrn_jax.render.scene import (DEFAULT_HEIGHT, DEFAULT_WIDTH, RenderError,
-                                  camera_for, frames, iter_frames)
+                                  camera_for, check_renderer, frames,
+                                  iter_frames)
 from mrn_jax.render.video import (annotate, annotate_frame,
                                   segment_pair_videos, video_info, write_video)
 from mrn_jax.render.run_video import control_fps, policy_of, policy_video
 
 __all__ = ["DEFAULT_HEIGHT", "DEFAULT_WIDTH", "RenderError", "Rollout",
-           "annotate", "annotate_frame", "camera_for", "control_fps",
+           "annotate", "annotate_frame", "camera_for", "check_renderer",
+           "control_fps",
            "episode_lines",
            "frames", "iter_frames", "policy_episodes", "policy_of",
            "policy_video", "rollout",

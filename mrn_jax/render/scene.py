@@ -179,6 +179,20 @@ def _add_sphere(scene: mujoco.MjvScene, pos) -> None:
   scene.ngeom += 1
 
 
+def check_renderer(task: str) -> None:
+  """Makes one small off-screen renderer of ``task`` and renders a frame,
+  so a run that will render fails before it compiles anything.
+
+  Raises:
+    RenderError: no off-screen OpenGL (the message says what to install).
+  """
+  scene = _Scene(envs.registry.resolve_name(task), 32, 24)
+  try:
+    scene.render(scene.model.qpos0)
+  finally:
+    scene.renderer.close()
+
+
 @functools.lru_cache(maxsize=16)
 def _thread_scene(task: str, width: int, height: int, thread: int) -> _Scene:
   del thread  # part of the cache key only

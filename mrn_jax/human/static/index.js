@@ -79,6 +79,12 @@ function showState(state) {
     state.pairs_remaining + " of " + state.num_pairs);
   showExtraInfo(state.info);
   showCurve(state.curve);
+  if (state.failure) {  // the run stopped: say why, ask nothing more
+    if (current) clearPair();
+    el("status").textContent = "The run stopped.";
+    showError("The run stopped: " + state.failure);
+    return;
+  }
   if (current && state.session !== current.session) clearPair();
   if (current) return;
   el("status").textContent = state.status === "idle" && state.session !== null
