@@ -57,10 +57,18 @@ def test_relaunch_resumes_from_the_checkpoint(tmp_path):
             "--config.num_seed_steps=100", "--config.replay_capacity=1000"]
   first = _cli(*common, "--config.num_train_steps=200")
   assert first.returncode == 0, first.stderr[-3000:]
+  before = _rows(workdir)
   second = _cli(*common, "--config.num_train_steps=400")
   assert second.returncode == 0, second.stderr[-3000:]
-  steps = [int(r["step"]) for r in _rows(workdir)]
+  assert "resuming from the checkpoint at step 200" in second.stdout, (
+      second.stdout[-2000:])
+  rows = _rows(workdir)
+  steps = [int(r["step"]) for r in rows]
   assert steps == [0, 100, 200, 300, 400], steps  # resumed at 200
+  # Rows 0-200 are the first run's, timings included (a retraining from
+  # step 0 writes the same values but not the same steps/s).
+  assert [{k: r.get(k, "") for k in before[0]} for r in rows[:3]] == before
+  assert before[1]["training/steps_per_s"]
 
 
 # -- bad input: one line on stderr, exit 2, before anything is compiled ----

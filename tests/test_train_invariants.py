@@ -137,6 +137,35 @@ def test_stored_reward_is_the_reward_model_after_sessions_and_meta_steps(run):
   assert max(moved) > 0  # the bilevel steps changed ψ inside the chunk
 
 
+def _adam_count(state) -> int:
+  """Steps the reward optimizer (Adam, shared by the sessions' training and
+  the bilevel step) has taken."""
+  counts = {int(np.max(leaf)) for path, leaf in
+            jax.tree_util.tree_flatten_with_path(state.pbrl.reward.opt_state)[0]
+            if "count" in jax.tree_util.keystr(path)}
+  assert len(counts) == 1, counts
+  return counts.pop()
+
+
+def test_bilevel_steps_are_the_only_updates_of_psi_inside_a_chunk(run):
+  """ψ moves inside a chunk exactly when bilevel steps run, by one Adam step
+  each: two per chunk while labels are left (N = 50, 100-step chunks), none
+  once the budget is spent (the session at 400 spends it) or before the
+  first session. The same run without the bilevel step (PEBBLE) keeps ψ
+  fixed between sessions."""
+  _, chunks, _ = run
+  expected = {0: 0, 100: 0, 200: 2, 300: 2, 400: 0, 500: 0}
+  for c in chunks:
+    steps = int(c["metrics"].get("meta/steps", 0))
+    assert steps == expected[c["step"]], (c["step"], steps)
+    advanced = _adam_count(c["after"]) - _adam_count(c["session"])
+    assert advanced == steps, (c["step"], advanced, steps)
+    moved = max(jax.tree.leaves(jax.tree.map(
+        lambda a, b: float(np.abs(a - b).max()), c["session"].pbrl.reward.params,
+        c["after"].pbrl.reward.params)))
+    assert (moved > 0) == (steps > 0), (c["step"], moved)
+
+
 def test_buffer_flags_and_next_obs_at_episode_boundaries(run):
   _, chunks, _ = run
   buffer = chunks[0]["after"].buffer  # seed phase: 50 iterations x 2 envs
