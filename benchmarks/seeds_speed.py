@@ -39,7 +39,7 @@ def make_trainer(algo: str, task: str, num_seeds: int):
   from mrn_jax import train
   config = importlib.import_module(f"experiments.configs.{algo}").get_config(
       f"{task}_cpu")
-  config.updates_per_step = config.num_envs  # one update per env step
+  config.update_to_data = 1.0  # one update per env step
   config.num_seeds = num_seeds
   config.progress_bar = False
   return train.Trainer(config)

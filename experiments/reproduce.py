@@ -7,13 +7,15 @@ Suites (:data:`SUITES`):
   budgets (``<algo>.py:<task>``); Figure 4, walker_walk and door-open ×
   PEBBLE/MRN with 100/400/1000/2000 labels, 5 seeds.
 * ``cpu``: a reduced grid for a 2-core CPU, at the CPU size
-  (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps):
-  SAC on walker_walk and cheetah_run with 3 seeds and one update per env
-  step; PEBBLE and MRN on walker_walk and door-open with 5 seeds, 100 labels
-  and one update per 4 env steps; and the methods on walker_walk (figure
+  (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps)
+  and one SAC update per env step in every SAC-family cell
+  (:data:`CPU_RATIO`): SAC on walker_walk, cheetah_run and button-press with
+  3 seeds; PEBBLE and MRN on the same tasks with 5 seeds and 100 labels;
+  walker_walk PEBBLE and MRN with 50 and 200 labels (figure
+  ``walker_labels``); and the methods on walker_walk (figure
   ``walker_methods``): SURF (its CPU-size session, ``tasks.CPU_SURF``), RUNE
-  and PrefPPO with 3 seeds and 100 labels beside the SAC (4× PEBBLE's
-  updates), PEBBLE and MRN walker cells.
+  and PrefPPO with 3 seeds and 100 labels beside the SAC, PEBBLE and MRN
+  walker cells.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
@@ -129,26 +131,33 @@ PREFPPO_CPU = (("num_train_steps", 100_000), ("log_frequency", 2000),
                ("reward.num_interact", 8000))
 
 
+# The update-to-data ratio of every SAC-family cell of the cpu suite: the
+# paper's one SAC update per env step, so the cells differ only in method.
+CPU_RATIO = (("update_to_data", 1.0),)
+
+
 def cpu_cells() -> list[Cell]:
-  """SAC first (the upper bound, one update per env step), then PEBBLE vs
-  MRN on walker_walk and door-open (100 labels: door-open's 1000 per 1M
-  steps scaled to 100k), with one update per 4 env steps so the grid fits
-  a 2-core CPU in under 3 hours; then the other methods on walker_walk
+  """At one update-to-data ratio (:data:`CPU_RATIO`) for every SAC-family
+  cell: SAC (true reward, the upper bound, 3 seeds), then PEBBLE vs MRN (5
+  seeds, 100 labels) on walker_walk, cheetah_run and button-press; walker_walk
+  PEBBLE vs MRN with 50 and 200 labels (figure ``walker_labels``, with the
+  100-label cells: Figure 4's shape); then the other methods on walker_walk
   with 100 labels, 3 seeds (figure ``walker_methods``, which also shows the
   walker SAC, PEBBLE and MRN cells)."""
-  one_update_per_env_step = (("updates_per_step", 4),)  # 4 envs
-  one_update_per_4_env_steps = (("updates_per_step", 1),)
-  cells = [Cell("cpu", "sac", task, f"{task}_cpu", 3,
-                overrides=one_update_per_env_step,
-                also_in=("walker_methods",) if task == "walker_walk" else ())
-           for task in ("walker_walk", "cheetah_run")]
-  cells += [Cell("cpu", algo, task, f"{task}_cpu", 5,
-                 overrides=one_update_per_4_env_steps,
-                 also_in=("walker_methods",) if task == "walker_walk" else ())
-            for task in ("walker_walk", "door-open")
-            for algo in ("pebble", "mrn")]
+  tasks = ("walker_walk", "cheetah_run", "button-press")
+  walker = lambda task, *more: (("walker_methods",) + more
+                                if task == "walker_walk" else ())
+  cells = [Cell("cpu", "sac", task, f"{task}_cpu", 3, overrides=CPU_RATIO,
+                also_in=walker(task))
+           for task in tasks]
+  cells += [Cell("cpu", algo, task, f"{task}_cpu", 5, overrides=CPU_RATIO,
+                 also_in=walker(task, "walker_labels"))
+            for task in tasks for algo in ("pebble", "mrn")]
+  cells += [Cell("walker_labels", algo, "walker_walk", "walker_walk_cpu", 5,
+                 labels=labels, overrides=CPU_RATIO)
+            for labels in (50, 200) for algo in ("pebble", "mrn")]
   cells += [Cell("walker_methods", algo, "walker_walk", "walker_walk_cpu", 3,
-                 overrides=one_update_per_4_env_steps)
+                 overrides=CPU_RATIO)
             for algo in ("surf", "rune")]
   cells += [Cell("walker_methods", "prefppo", "walker_walk",
                  "walker_walk_cpu", 3, overrides=PREFPPO_CPU)]

@@ -75,6 +75,13 @@ def replay_capacity(config) -> int:
   return config.replay_capacity or config.num_train_steps
 
 
+def updates_per_vectorised_step(config) -> int:
+  """SAC updates per step of the ``num_envs`` vectorised envs:
+  ``update_to_data × num_envs`` (validated to be a whole number, so raising
+  ``num_envs`` keeps the updates per env step, the algorithm, unchanged)."""
+  return int(round(config.update_to_data * config.num_envs))
+
+
 def horizon_users(config) -> list[str]:
   """What in the run is sized or scheduled by ``num_train_steps``, each as
   the field that makes it so and what it does; a resume may not change
@@ -111,11 +118,11 @@ def validate(config) -> None:
   if "num_devices" in config:
     _check(isinstance(config.num_devices, int) and config.num_devices >= 0,
            "num_devices", "must be an int >= 0 (0: all local devices)")
-  for field in ("num_envs", "num_train_steps", "batch_size", "updates_per_step",
-                "eval_frequency", "num_eval_episodes", "log_frequency",
+  for field in ("num_envs", "num_train_steps", "batch_size", "eval_frequency", "num_eval_episodes", "log_frequency",
                 "sac.hidden_dim", "sac.hidden_depth",
                 "sac.target_update_period", "sac.actor_update_period"):
     _positive_int(config, field)
+  _validate_update_to_data(config)
   _check(isinstance(config.num_seed_steps, int) and config.num_seed_steps >= 0,
          "num_seed_steps", f"must be >= 0, got {config.num_seed_steps!r}")
   _check(config.replay_capacity >= 0, "replay_capacity",
@@ -163,6 +170,22 @@ def validate(config) -> None:
   if algorithm(config).on_policy:
     from mrn_jax.ppo.config import validate_ppo  # lazy: it imports this
     validate_ppo(config)
+
+
+def _validate_update_to_data(config) -> None:
+  """``update_to_data`` (SAC updates per env step, all envs together) must
+  give a whole number of updates per vectorised step at ``num_envs``."""
+  ratio = config.update_to_data
+  _check(isinstance(ratio, (int, float)) and not isinstance(ratio, bool)
+         and math.isfinite(ratio) and ratio > 0, "update_to_data",
+         f"must be a finite number > 0 (SAC updates per env step; 1.0 is the "
+         f"paper's), got {ratio!r}")
+  per_step = ratio * config.num_envs
+  if per_step < 0.5 or abs(per_step - round(per_step)) > 1e-9:
+    raise ConfigError(
+        f"config.update_to_data={ratio:g} with config.num_envs="
+        f"{config.num_envs} asks for {per_step:g} SAC updates per vectorised "
+        f"step; update_to_data × num_envs must be a whole number >= 1")
 
 
 def auto_fields(config) -> dict:

@@ -93,8 +93,13 @@ class PbRLPhases(RewardPhases):
     """The update switch's branches and index at ``ts.env_steps``: none
     (seed steps), or SAC updates (:meth:`_sac_updates`). MRN's bilevel step
     is not among them: see :meth:`bilevel_update`."""
-    step = ts.env_steps
-    index = jnp.where(step < self.config.num_seed_steps, 0, 1)
+    step, cfg = ts.env_steps, self.config
+    idle = step < cfg.num_seed_steps
+    if cfg.unsup.num_unsup_steps > 0:
+      # The unsupervised phase's last step has no update of its own, as in
+      # the official code: its slot is the first session's catch-up.
+      idle |= step + cfg.num_envs == self.unsup_end
+    index = jnp.where(idle, 0, 1)
     unsup = step < self.unsup_end
     branches = [lambda t, k: (t, {}),
                 lambda t, k: self._sac_updates(t, k, unsup)]
@@ -158,8 +163,8 @@ class PbRLPhases(RewardPhases):
     return ts, metrics, present, due.astype(jnp.float32)
 
   def _sac_updates(self, ts, key, unsup):
-    """``updates_per_step`` SAC updates on the buffer's learned reward, or
-    in the unsupervised phase (``unsup``, traced) on PEBBLE's normalised
+    """The trainer's ``updates_per_step`` SAC updates on the buffer's learned
+    reward, or in the unsupervised phase (``unsup``, traced) on PEBBLE's normalised
     k-NN state-entropy reward.
 
     One branch for both phases, with a ``lax.cond`` around the reward
@@ -187,7 +192,7 @@ class PbRLPhases(RewardPhases):
       return (sac_state, stats), {**metrics,
                                   "training/intrinsic_reward": rewards.mean()}
 
-    keys = jax.random.split(key, cfg.updates_per_step)
+    keys = jax.random.split(key, self.trainer.updates_per_step)
     (sac_state, stats), metrics = jax.lax.scan(
         one, (ts.sac, ts.pbrl.entropy_stats), keys)
     ts = ts.replace(sac=sac_state,
@@ -202,7 +207,7 @@ class PbRLPhases(RewardPhases):
     the switch, :meth:`bilevel_update`)."""
     bilevel_key, rest_key = jax.random.split(key)
     ts, metrics = self._bilevel_step(ts, bilevel_key)
-    n = self.config.updates_per_step
+    n = self.trainer.updates_per_step
     if n == 1:
       return ts, metrics
     learned = self.reward_fn(ts.pbrl.reward.params)

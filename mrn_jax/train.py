@@ -180,6 +180,8 @@ class Trainer:
         matmul_dtype=s.get("matmul_dtype", "auto")))
     self.capacity = config_lib.replay_capacity(config)
     self.iterations_per_chunk = config.log_frequency // config.num_envs
+    # config.update_to_data × num_envs: the ratio stays per env step.
+    self.updates_per_step = config_lib.updates_per_vectorised_step(config)
     self.seeds = [config.seed + i for i in range(self.num_seeds)]
     seeded = self.num_seeds > 1  # one program over a leading seed axis
     evaluate = evaluation.make_evaluator(
@@ -267,7 +269,7 @@ class Trainer:
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
                   num_updates: int | None = None,
                   batch_reward: Callable | None = None):
-    """``num_updates`` (default ``updates_per_step``) ordinary SAC updates;
+    """``num_updates`` (default :attr:`updates_per_step`) ordinary SAC updates;
     with ``batch_reward(batch)``, on that reward instead of the stored
     one."""
     cfg = self.config
@@ -280,7 +282,7 @@ class Trainer:
         batch = batch._replace(reward=batch_reward(batch))
       return self.sac.update(sac_state, batch, update_key)
 
-    keys = jax.random.split(key, num_updates or cfg.updates_per_step)
+    keys = jax.random.split(key, num_updates or self.updates_per_step)
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
     return ts.replace(sac=sac_state), jax.tree.map(jnp.mean, metrics)
 
@@ -645,6 +647,10 @@ def train(config, workdir: str, *, progress_bar=None,
     from mrn_jax.ppo.trainer import PPOTrainer  # lazy: it imports this
     trainer = PPOTrainer(config)
   else:
+    envs_ = "env" if config.num_envs == 1 else "envs"
+    _say(f"update-to-data ratio {config.update_to_data:g} (SAC updates per "
+         f"env step): {config_lib.updates_per_vectorised_step(config)} per "
+         f"vectorised step of {config.num_envs} {envs_}")
     trainer = Trainer(config)
   _say(f"placement: {trainer.placement.describe()}")
   idle = trainer.placement.idle_warning()

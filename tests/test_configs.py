@@ -100,9 +100,9 @@ def test_cpu_size_and_its_per_task_overrides():
   walker = _load("sac", "walker_walk_cpu")
   assert (walker.sac.hidden_dim, walker.batch_size, walker.num_envs) == (
       256, 256, 4)
-  assert walker.updates_per_step == 1 and walker.num_train_steps == 100_000
+  assert walker.update_to_data == 0.25 and walker.num_train_steps == 100_000
   quadruped = _load("mrn", "quadruped_walk_cpu")
-  assert quadruped.updates_per_step == 4  # one update per env step
+  assert quadruped.update_to_data == 1.0  # one update per env step
   assert quadruped.num_eval_episodes == 20
   assert quadruped.num_train_steps == quadruped.replay_capacity == 300_000
   assert quadruped.sac.actor_lr == 1e-4 and quadruped.meta.num_meta_steps == 3000

@@ -33,6 +33,8 @@ def test_a_run_stores_its_resolved_dtype_and_a_resume_must_resolve_alike(
   with open(tmp_path / "config.json") as f:
     assert json.load(f)["sac"]["matmul_dtype"] == "bfloat16"
   out = capsys.readouterr().out
+  assert out.splitlines()[0] == ("update-to-data ratio 1 (SAC updates per env "
+                                 "step): 1 per vectorised step of 1 env"), out
   assert "placement: 1 env over 1 of 1 device (cpu)" in out, out
   # The same workdir on a machine where 'auto' means float32.
   monkeypatch.setattr(networks, "cpu_has_native_bf16", lambda: False)

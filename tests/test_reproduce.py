@@ -34,15 +34,21 @@ def test_every_cell_of_every_suite_has_a_valid_config():
       config = cell.config()
       config_lib.validate(config)
       assert config.num_seeds == cell.num_seeds
-  cpu = {c.name: c.config() for c in reproduce.cpu_cells()}
+  cells = reproduce.cpu_cells()
+  cpu = {c.name: c.config() for c in cells}
   walker, sac = cpu["mrn/walker_walk"], cpu["sac/cheetah_run"]
   assert walker.sac.hidden_dim == 256 and walker.batch_size == 256
-  assert sac.updates_per_step == sac.num_envs and sac.num_seeds == 3
-  assert walker.updates_per_step == 1  # one per 4 env steps
-  assert walker.reward.max_feedback == 100 and walker.num_seeds == 5
-  door = cpu["pebble/door-open"]
-  assert door.reward.max_feedback == 100 and door.updates_per_step == 1
-  assert door.num_train_steps == 100_000
+  assert sac.num_seeds == 3 and walker.num_seeds == 5
+  assert walker.reward.max_feedback == 100
+  # Every SAC-family cell at one SAC update per env step.
+  for cell in cells:
+    if not config_lib.algorithm(cpu[cell.name]).on_policy:
+      assert cpu[cell.name].update_to_data == 1.0, cell.name
+  for task in ("walker_walk", "cheetah_run", "button-press"):
+    assert {f"{a}/{task}" for a in ("sac", "pebble", "mrn")} <= set(cpu)
+  assert {cpu[f"{a}/walker_walk/labels_{n}"].reward.max_feedback
+          for a in ("pebble", "mrn") for n in (50, 200)} == {50, 200}
+  assert cpu["pebble/button-press"].num_train_steps == 100_000
 
 
 def test_cpu_methods_comparison_is_like_for_like():
@@ -59,7 +65,7 @@ def test_cpu_methods_comparison_is_like_for_like():
     algorithm = config_lib.algorithm(config)
     if algorithm.on_policy or not algorithm.learns_reward:
       continue
-    assert config.updates_per_step == 1, name  # one update per 4 env steps
+    assert config.update_to_data == 1.0, name  # as the SAC cell's
   for name in ("surf/walker_walk", "rune/walker_walk", "prefppo/walker_walk"):
     r = shown[name].config().reward
     assert r.max_feedback == 100 and shown[name].num_seeds == 3

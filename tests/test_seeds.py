@@ -20,6 +20,7 @@ NUM_SEEDS, CHUNK = 2, 100
 def _config(num_seeds, seed=3):
   c = mrn.get_config("probe")
   c.num_envs = 2
+  c.update_to_data = 0.5  # one update per vectorised step
   c.num_train_steps = 6 * CHUNK
   c.log_frequency = CHUNK
   c.batch_size = 16

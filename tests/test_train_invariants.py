@@ -33,7 +33,7 @@ def _config():
   c.num_seed_steps = CHUNK
   c.unsup.num_unsup_steps = CHUNK
   c.unsup.reset_update = RESET_UPDATES
-  c.updates_per_step = UPDATES
+  c.update_to_data = UPDATES / NUM_ENVS  # UPDATES per vectorised step
   c.batch_size = 16
   c.log_frequency = CHUNK
   c.eval_frequency = 6 * CHUNK
@@ -79,16 +79,84 @@ def test_every_phase_does_updates_per_step_updates(run):
   _, chunks, _ = run
   counts = [int(c["after"].sac.num_updates) for c in chunks]
   per_chunk = ITERATIONS * UPDATES
-  # seed: none; unsup: 3 per iteration; first session: the critic reset's
-  # catch-up; then 3 per iteration, the bilevel step taking one of them.
-  assert counts == [0, per_chunk, 2 * per_chunk + RESET_UPDATES,
-                    3 * per_chunk + RESET_UPDATES,
-                    4 * per_chunk + RESET_UPDATES,
-                    5 * per_chunk + RESET_UPDATES]
+  # seed: none; unsup: 3 per iteration but the last (its slot is the first
+  # session's catch-up); first session: the critic reset's catch-up; then 3
+  # per iteration, the bilevel step taking one of them.
+  unsup = per_chunk - UPDATES
+  assert counts == [0, unsup, unsup + per_chunk + RESET_UPDATES,
+                    unsup + 2 * per_chunk + RESET_UPDATES,
+                    unsup + 3 * per_chunk + RESET_UPDATES,
+                    unsup + 4 * per_chunk + RESET_UPDATES]
   meta_steps = [float(c["metrics"].get("meta/steps", 0)) for c in chunks]
   # Steps 248 and 298, 348 and 398 cross a multiple of N = 50; none once the
   # budget is spent (after the session at 400).
   assert meta_steps == [0, 0, 2, 2, 0, 0]
+
+
+class _At:
+  """A train state's step count alone: what the schedule reads."""
+
+  def __init__(self, env_steps):
+    self.env_steps = jnp.asarray(env_steps, jnp.int32)
+
+
+def _official_schedule(config):
+  """The official scripts' schedule at one env, from their run loop: at loop
+  step s (s transitions stored) an update runs if s > num_seed_steps, except
+  at s = num_seed_steps + num_unsup_steps (with an unsupervised phase), whose
+  slot is the first session with the critic reset's catch-up; sessions at
+  that step, then every num_interact steps; MRN's bilevel step in place of
+  the update where s > that step and s % num_meta_steps == 0."""
+  seed, unsup = config.num_seed_steps, config.unsup.num_unsup_steps
+  first, n = seed + unsup, config.meta.num_meta_steps
+  steps = range(config.num_train_steps)
+  update = [s > seed and not (unsup and s == first) for s in steps]
+  session = [s >= first and (s - first) % config.reward.num_interact == 0
+             for s in steps]
+  bilevel = [s > first and s % n == 0 for s in steps]
+  return update, session, bilevel
+
+
+def test_one_env_at_ratio_one_keeps_the_official_schedule():
+  """With 1 env and ``update_to_data`` 1, seed steps, unsupervised steps,
+  sessions and bilevel steps fall at the official code's env steps. Our
+  iteration at ``env_steps`` t stores transition t + 1 and then updates, so
+  its update is the official loop's at step s = t + 1 (the same transitions
+  stored); a session runs before the iteration at t = s."""
+  config = _config()
+  config.num_envs, config.update_to_data = 1, 1.0
+  config.num_seed_steps, config.unsup.num_unsup_steps = 30, 40
+  config.reward.num_interact, config.meta.num_meta_steps = 50, 20
+  config.log_frequency, config.eval_frequency = 10, 300
+  config.num_train_steps = 300
+  trainer = train.Trainer(config)
+  assert trainer.updates_per_step == 1
+  pbrl = trainer.pbrl
+  update, session, bilevel = _official_schedule(config)
+  ours_update = [False] + [bool(pbrl.update_branches(_At(t))[1] == 1)
+                           for t in range(config.num_train_steps - 1)]
+  ours_bilevel = [False] + [bool(pbrl.meta_due(_At(t)))
+                            for t in range(config.num_train_steps - 1)]
+  ours_session = [pbrl.session_due(s) for s in range(config.num_train_steps)]
+  assert ours_update == update
+  assert ours_session == session
+  assert ours_bilevel == bilevel
+  assert sum(update) == 300 - 1 - 30 - 1  # one idle slot: the catch-up's
+
+
+def test_update_to_data_that_num_envs_cannot_meet_is_refused():
+  from mrn_jax import config as config_lib
+  config = _config()
+  for ratio, per_step in ((0.3, "0.6"), (0.75, "1.5")):
+    config.update_to_data = ratio
+    with pytest.raises(config_lib.ConfigError) as refused:
+      config_lib.validate(config)
+    assert str(refused.value) == (
+        f"config.update_to_data={ratio} with config.num_envs=2 asks for "
+        f"{per_step} SAC updates per vectorised step; update_to_data × "
+        "num_envs must be a whole number >= 1")
+  config.update_to_data = 0.5  # one update per vectorised step: met
+  config_lib.validate(config)
 
 
 def test_label_budget_cuts_the_last_session(run):

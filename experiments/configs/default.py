@@ -20,7 +20,7 @@ def get_config():
   c.num_seed_steps = 5000  # initial uniform-random-action steps, no updates
   c.replay_capacity = 0  # transitions kept; 0 means num_train_steps
   c.batch_size = 1024  # SAC minibatch size
-  c.updates_per_step = 1  # SAC updates per vectorised env step
+  c.update_to_data = 1.0  # SAC updates per env step, all envs together (1.0: the paper's); × num_envs must be a whole number
   c.eval_frequency = 10_000  # env steps between evaluations
   c.num_eval_episodes = 10  # parallel deterministic evaluation episodes
   c.video_frequency = 0  # env steps between videos of the deterministic policy (<workdir>/videos/step_<N>.mp4 and TensorBoard); 0: none

@@ -4,7 +4,7 @@ Usage: ``--config experiments/configs/ppo.py:<task>`` (B-Pref values),
 ``:<task>_cpu`` (CPU size), ``:tiny`` or ``:probe`` (the tests' sizes).
 
 PPO reads ``config.ppo`` and the general run fields; SAC's ``batch_size``,
-``updates_per_step``, ``num_seed_steps``, ``replay_capacity`` and ``sac.*``
+``update_to_data``, ``num_seed_steps``, ``replay_capacity`` and ``sac.*``
 are ignored. A chunk (``log_frequency``) is whole iterations of
 ``num_envs × ppo.unroll_length`` env steps.
 """

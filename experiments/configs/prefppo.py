@@ -18,7 +18,7 @@ budget (``max_feedback``, ``reward_batch``) is the MRN paper's per task
 A chunk (``log_frequency``) is whole PPO rollouts; the phase boundary
 ``num_unsup_steps`` and ``reward.num_interact`` are multiples of it. PPO has
 no random-action phase: ``num_seed_steps`` is 0. SAC's fields (``sac.*``,
-``batch_size``, ``updates_per_step``, ``replay_capacity``,
+``batch_size``, ``update_to_data``, ``replay_capacity``,
 ``unsup.reset_update``, ``meta.*``) are unused.
 """
 

@@ -83,9 +83,9 @@ def tiny(config):
 # spreads single returns over 0-500 even for a fixed policy.
 # Meta-world: one update per env step too (the paper's ratio).
 CPU_OVERRIDES = {
-    "quadruped_walk": dict(updates_per_step=4, num_train_steps=300_000,
+    "quadruped_walk": dict(update_to_data=1.0, num_train_steps=300_000,
                            replay_capacity=300_000, num_eval_episodes=20),
-    **{task: dict(updates_per_step=4) for task, row in TASKS.items()
+    **{task: dict(update_to_data=1.0) for task, row in TASKS.items()
        if row[0] == "metaworld"},
 }
 
@@ -109,12 +109,13 @@ def cpu_surf(config):
 
 def cpu(config, task: str):
   """The paper's task settings at a CPU size: 256×2 networks, batch 256,
-  4 envs (one update per 4 env steps), 100k steps, 100 labels spent by 55k
-  steps (a session every 5000 steps), SURF's session at :data:`CPU_SURF`;
-  then ``CPU_OVERRIDES[task]``."""
+  4 envs, one update per 4 env steps (``update_to_data`` 0.25), 100k steps,
+  100 labels spent by 55k steps (a session every 5000 steps), SURF's session
+  at :data:`CPU_SURF`; then ``CPU_OVERRIDES[task]``."""
   apply(config, task)
   config.sac.hidden_dim, config.sac.hidden_depth, config.batch_size = 256, 2, 256
   config.num_envs = 4
+  config.update_to_data = 0.25
   config.num_train_steps = 100_000
   config.replay_capacity = 100_000
   config.eval_frequency = 10_000
@@ -152,6 +153,7 @@ def demo(config):
   """The CLI's no-argument run: a few CPU minutes on cheetah_run, 50 labels."""
   config.task = "cheetah_run"
   config.num_envs = 4
+  config.update_to_data = 0.25  # one update per vectorised step
   config.num_train_steps = 20_000
   config.num_seed_steps = 1000
   config.unsup.num_unsup_steps = 3000
