@@ -59,7 +59,8 @@ its seed, unsupervised, feedback and (MRN) bilevel steps in minutes.
 ``step``, ``episode``, ``episode_reward``, ``true_episode_reward``, and for
 Meta-world ``success_rate`` and ``true_episode_success``, both in percent)
 into one table: task, method, seed, step, true return, success (a fraction,
-Meta-world only), and each run's wall time and whether it finished. It
+Meta-world only), and each run's wall time, env steps/s over the whole run
+(evaluations included) and whether it finished. It
 prints it, and writes JSON (``--json``), CSV (``--csv``) and, with
 ``--plot_dirs``, one directory per run in this project's run format
 (``config.json`` + ``metrics.csv`` with ``eval/episode_return`` and
@@ -300,6 +301,7 @@ def collect(out):
         runs.append(dict(task=task, method=method, seed=record["seed"],
                          finished=bool(record.get("finished")),
                          wall_s=record.get("wall_s"),
+                         steps=record.get("protocol", {}).get("steps"),
                          last_eval_step=rows[-1]["step"] if rows else None,
                          run_dir=run_dir))
         for row in rows:
@@ -368,9 +370,14 @@ def cmd_collect(args, parser):
     w = "" if e["run_wall_s"] is None else f"{e['run_wall_s']:.0f}"
     print(f"{e['task']:<13} {e['method']:<7} {e['seed']:>4} {e['step']:>7} "
           f"{e['true_return']:>11.2f} {s:>7} {w:>10}")
+  print(f"\n{'task':<13} {'method':<7} {'seed':>4} {'finished':>8} "
+        f"{'wall s':>8} {'steps/s':>8}")
   for r in runs:
-    if not r["finished"]:
-      print(f"unfinished: {r['task']} {r['method']} seed {r['seed']}")
+    sps = (f"{r['steps'] / r['wall_s']:.1f}"
+           if r["wall_s"] and r["steps"] else "")
+    w = "" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
+    print(f"{r['task']:<13} {r['method']:<7} {r['seed']:>4} "
+          f"{'yes' if r['finished'] else 'no':>8} {w:>8} {sps:>8}")
   if args.json:
     with open(args.json, "w") as f:
       json.dump(dict(runs=runs, evals=evals), f, indent=1)
