@@ -49,14 +49,15 @@ def _rows(workdir):
 
 def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   """``mrn-train --coordinator`` in two local processes (jax.distributed,
-  gloo on CPU): each trains one of the 2 SAC probe seeds (the quickest
-  programs to compile) in its own run directory,
-  and every logged value of each seed is the one-process run's within 1%
-  (the processes run single-seed programs, the one process a vmapped pair:
-  their last-bit differences, see tests/test_seeds.py, grow through 400
-  steps to 0.15% in the evaluation returns' std); counts (labels, bilevel
-  steps, updates) exactly."""
-  common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
+  gloo on CPU): each trains one of the 2 seeds of MRN's probe config in its
+  own run directory, and every logged value of each seed is the
+  one-process run's within 1% (the processes run single-seed programs, the
+  one process a vmapped pair: their last-bit differences, see
+  tests/test_seeds.py, grow through 400 steps to 0.15% in the evaluation
+  returns' std); counts (labels, sessions, bilevel steps, updates) exactly,
+  and they follow the probe's schedule: sessions of 5 labels at 200 and
+  300, two bilevel steps (N = 50) in each chunk after the first session."""
+  common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=400", "--config.eval_frequency=200",
             "--config.sac.matmul_dtype=float32", _CACHE]
@@ -82,6 +83,13 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
            **_rows(tmp_path / "multi" / "process_1")}
   assert sorted(apart) == sorted(together)
   assert {seed for _, seed in apart} == {5, 6}
+  for run in (apart, together):  # MRN's schedule, exactly, in both
+    for seed in (5, 6):
+      rows = [run[(step, seed)] for step in (100, 200, 300, 400)]
+      assert [float(r["pbrl/total_feedback"]) for r in rows] == [
+          0, 0, 5, 10], seed
+      assert [float(r["pbrl/num_sessions"]) for r in rows] == [0, 0, 1, 2]
+      assert [float(r["meta/steps"]) for r in rows] == [0, 0, 2, 2], seed
   compared = 0
   for key, row in together.items():
     for name, value in row.items():
@@ -116,7 +124,7 @@ def test_a_failed_process_stops_the_others_with_its_name(tmp_path):
   its checkpoint and says so to the others; process 0 stops at its next
   chunk boundary with a checkpoint, naming process 1 and its exit (exit 3),
   instead of training on and waiting at the final barrier for ever."""
-  common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
+  common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=100000", "--config.eval_frequency=200",
             "--config.replay_capacity=400",  # the programs of the test above

@@ -1,12 +1,16 @@
 """Runs you can trust: kill/resume bit-identity, corrupted checkpoints, the
-NaN/Inf guard, SIGTERM, the stall watchdog, bad input.
+NaN/Inf guard (exit 1), SIGTERM and SIGINT (exit 143, 130), the stall
+watchdog, bad input.
 
 The kill chain drives ``python -m experiments.train`` on the probe task in
 subprocesses (SIGKILL twice, SIGTERM once, a truncated checkpoint, then the
 end) and compares the result leaf by leaf and row by row with an
-uninterrupted run started alongside it.
+uninterrupted run started alongside it; a second chain does the same for
+MRN across feedback sessions and bilevel steps (SIGKILL, then SIGINT).
 """
 
+import contextlib
+import io
 import json
 import os
 import re
@@ -138,23 +142,125 @@ def test_killed_terminated_and_corrupted_run_ends_bit_identical(tmp_path):
   assert row["step"] == "100" and row["training/critic_loss"] == ""
 
 
+def _launch_mrn(workdir, steps):
+  """``mrn-train`` on MRN's probe config for ``steps`` steps, a checkpoint
+  and an evaluation every 100, a 600-transition buffer whatever ``steps``:
+  sessions at 200, 300, 400, 500 (5 labels each, 20 in all), two bilevel
+  steps in each 100-step chunk from 200 to 500."""
+  cache = os.environ.get("MRN_TEST_XLA_CACHE", "")  # tests/conftest.py
+  return subprocess.Popen(
+      [sys.executable, "-m", "experiments.train", "--config",
+       "experiments/configs/mrn.py:probe", "--workdir", workdir,
+       f"--compilation_cache={cache}", "--config.checkpoint_frequency=100",
+       "--config.eval_frequency=100", "--config.replay_capacity=600",
+       f"--config.num_train_steps={steps}"],
+      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_pbrl_run_killed_and_interrupted_matches_the_uninterrupted_run(
+    tmp_path):
+  """MRN on the probe, 600 steps: SIGKILL once the checkpoint of step 300
+  is on disk (5 labels, ψ trained by a session and moved by bilevel steps;
+  the relaunch resumes from it and redoes the session at 300), then SIGINT
+  at the row of 400 (before or after the session at 400, the bilevel steps
+  after it): exit 130 with a checkpoint at the chunk boundary where it
+  stopped (400 or 500). That checkpoint equals an uninterrupted 500-step
+  run's at the same step leaf by leaf (ψ and its Adam state, the labelled
+  pairs, SAC, the buffer, the keys), and the rows up to it equal that run's
+  rows, labels and bilevel steps included.
+
+  The uninterrupted run launches first, the killed run once it has
+  compiled, so the killed run's launches load its programs from the cache.
+  """
+  ref, run = str(tmp_path / "ref"), str(tmp_path / "run")
+  reference = _launch_mrn(ref, 500)  # keeps the checkpoints of 400 and 500
+  deadline = time.monotonic() + 600
+  while 0 not in _logged_steps(ref):  # compiled, evaluated at step 0
+    assert reference.poll() is None and time.monotonic() < deadline, (
+        reference.communicate()[1][-3000:])
+    time.sleep(0.1)
+  proc = _launch_mrn(run, 600)
+  while not os.path.isdir(os.path.join(run, "checkpoints", "300")):
+    assert proc.poll() is None and time.monotonic() < deadline, (
+        proc.communicate()[1][-3000:])
+    time.sleep(0.02)  # orbax renames the finished checkpoint to "300"
+  proc.kill()  # SIGKILL
+  proc.wait()
+  proc = _launch_mrn(run, 600)
+  out, err = _signal_after_row(proc, run, 400, signal.SIGINT)
+  assert proc.returncode == 130, err[-3000:]
+  resumed = int(re.search(r"resuming from the checkpoint at step (\d+)",
+                          out).group(1))
+  assert resumed >= 300, out[-2000:]
+  assert "SIGINT" in err and "checkpoint saved" in err, err[-2000:]
+  stop = _logged_steps(run)[-1]
+  saved = checkpoint.Checkpointer(os.path.join(run, "checkpoints")).steps()
+  assert saved[-1] == stop and stop in (400, 500), (saved, stop)
+  _, err = reference.communicate(timeout=600)
+  assert reference.returncode == 0, err[-3000:]
+  leaves_ref = checkpoint.Checkpointer(
+      os.path.join(ref, "checkpoints")).restore_flat(stop)
+  leaves = checkpoint.Checkpointer(
+      os.path.join(run, "checkpoints")).restore_flat(stop)
+  assert sorted(leaves) == sorted(leaves_ref)
+  for k in leaves:
+    np.testing.assert_array_equal(leaves[k], leaves_ref[k], err_msg=k)
+  rows = logger.read_metrics(run)
+  rows_ref = logger.read_metrics(ref)[:len(rows)]
+  assert [int(r["step"]) for r in rows] == list(range(0, stop + 1, 100))
+  for r, r_ref in zip(rows, rows_ref):
+    assert r == r_ref, (r["step"], {k: (r.get(k), r_ref.get(k))
+                                    for k in set(r) | set(r_ref)
+                                    if r.get(k) != r_ref.get(k)})
+  # The sessions (logged a row later) and the bilevel steps per chunk.
+  assert [r["pbrl/total_feedback"] for r in rows[2:]] == [
+      "0.0", "5.0", "10.0", "15.0"][:len(rows) - 2]
+  assert [r["meta/steps"] for r in rows[2:]] == [
+      "0.0", "2.0", "2.0", "2.0"][:len(rows) - 2]
+
+
 # -- in-process runs -------------------------------------------------------
+
+# The in-process runs' changes to sac.py:tiny.
+_PROBE = {"task": "point_probe", "env_overrides.episode_length": 50,
+          "num_train_steps": 800, "num_seed_steps": 100, "log_frequency": 100,
+          "eval_frequency": 400, "checkpoint_frequency": 200,
+          "num_eval_episodes": 2, "replay_capacity": 1000,
+          "progress_bar": False}
+
 
 def _probe(**changes):
   c = sac.get_config("tiny")
-  c.task = "point_probe"
-  c.env_overrides.episode_length = 50
-  c.num_train_steps = 800
-  c.num_seed_steps = 100
-  c.log_frequency = 100
-  c.eval_frequency = 400
-  c.checkpoint_frequency = 200
-  c.num_eval_episodes = 2
-  c.replay_capacity = 1000
-  c.progress_bar = False
-  for k, v in changes.items():
-    c[k] = v
+  c.env_overrides.episode_length = _PROBE["env_overrides.episode_length"]
+  for k, v in {**_PROBE, **changes}.items():
+    if k != "env_overrides.episode_length":
+      c[k] = v
   return c
+
+
+def _cli_main(*args):
+  """``mrn-train args`` in this process: ``(exit code, stdout, stderr)``.
+
+  absl's flags are reset first (the ``--config.<field>`` flags a loaded
+  config file defined are removed), so the call parses its arguments as a
+  fresh launch would.
+  """
+  from absl import flags
+  from experiments import train as cli
+  for name in [n for n in flags.FLAGS if n.startswith("config.")]:
+    delattr(flags.FLAGS, name)
+  flags.FLAGS.unparse_flags()
+  out, err = io.StringIO(), io.StringIO()
+  argv, sys.argv = sys.argv, ["mrn-train", *args]
+  try:
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+      cli.main()
+    code = 0
+  except SystemExit as e:
+    code = e.code
+  finally:
+    sys.argv = argv
+  return code, out.getvalue(), err.getvalue()
 
 
 def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
@@ -171,10 +277,16 @@ def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
 
   monkeypatch.setattr(train.replay, "insert", poisoned_insert)
   workdir = str(tmp_path)
-  with pytest.raises(train.NonFiniteError) as e:
-    train.train(_probe(), workdir)
-  message = str(e.value)
-  assert "non-finite values in steps 400-500" in message, message
+  # Through the CLI (in this process, so the poisoned insert holds), with
+  # _probe()'s config: exit 1 and the trainer's message in one line.
+  code, _, err = _cli_main(
+      "--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
+      "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", ""),
+      *[f"--config.{k}={v}" for k, v in _PROBE.items()])
+  assert code == 1, err[-3000:]
+  message = err.strip().splitlines()[-1]
+  assert message.startswith("error: non-finite values in steps 400-500"), (
+      err[-3000:])
   assert "training/critic_loss=nan" in message
   assert "last good checkpoint: step 400" in message
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))

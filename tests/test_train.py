@@ -130,6 +130,32 @@ def test_skip_teacher_never_exceeds_the_budget(tmp_path, monkeypatch):
   assert any(n < 5 for n in per_session[:2]), per_session  # skipped pairs
 
 
+def test_k_center_selection_in_the_trainer(tmp_path):
+  """Feed types 3, 4 and 5 (k-center on all candidates, on the most
+  disagreeing half, on the highest-entropy half), one 400-step PEBBLE probe
+  run each, in this process (the train chunk and the evaluation compile for
+  the first and load from the compilation cache after; each type compiles
+  its own session). Two sessions of 5 labels, the first uniform (the
+  trainer's rule) and the second k-center against the first's pairs: every
+  run completes both sessions and spends its budget of 10 exactly, and its
+  10 labelled pairs are 10 different pairs (k-center picks the candidate
+  farthest from the labelled and picked ones, never one twice)."""
+  for feed_type in (3, 4, 5):
+    workdir = str(tmp_path / str(feed_type))
+    config = _probe(pebble, num_train_steps=400,
+                    **{"reward.feed_type": feed_type,
+                       "reward.max_feedback": 10})
+    final = train.train(config, workdir)
+    assert final["pbrl/num_sessions"] == 2, (feed_type, final)
+    assert final["pbrl/total_feedback"] == 10, (feed_type, final)
+    assert final["pbrl/labelled_pairs"] == 10, (feed_type, final)
+    prefs = _final_state(config, workdir).pbrl.prefs
+    assert int(prefs.count) == 10, feed_type
+    pairs = np.concatenate([np.asarray(prefs.obs0).reshape(10, -1),
+                            np.asarray(prefs.obs1).reshape(10, -1)], axis=1)
+    assert len({p.tobytes() for p in pairs}) == 10, feed_type
+
+
 @pytest.mark.parametrize("module", [surf, rune], ids=["surf", "rune"])
 def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module):
   # The probe config, 600 steps: 20 labels in 4 sessions of 5 (200..500).
