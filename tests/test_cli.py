@@ -2,9 +2,7 @@
 second launch on the same workdir resumes from the checkpoint, and bad input
 (a table of them) fails in one line before anything is compiled."""
 
-import contextlib
 import csv
-import io
 import json
 import os
 import socket
@@ -12,6 +10,8 @@ import subprocess
 import sys
 
 import pytest
+
+import cli_runs
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -78,29 +78,7 @@ SAC, PEBBLE, MRN = (f"experiments/configs/{name}.py:tiny"
 HUMAN = ["--config", PEBBLE, "--config.reward.teacher=human"]
 
 
-def _main(*args):
-  """``mrn-train args`` in this process: ``(exit code, stdout, stderr)``.
-
-  The console script is ``experiments.train.main``; absl's flags are reset
-  first (and the ``--config.<field>`` flags that loading a config file
-  defines are removed), so each call parses its arguments as a fresh launch.
-  """
-  from absl import flags
-  from experiments import train as cli
-  for name in [n for n in flags.FLAGS if n.startswith("config.")]:
-    delattr(flags.FLAGS, name)
-  flags.FLAGS.unparse_flags()
-  out, err = io.StringIO(), io.StringIO()
-  argv, sys.argv = sys.argv, ["mrn-train", *args]
-  try:
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-      cli.main()
-    code = 0
-  except SystemExit as e:
-    code = e.code
-  finally:
-    sys.argv = argv
-  return code, out.getvalue(), err.getvalue()
+_main = cli_runs.run_cli
 
 
 def _file(tmp_path):

@@ -9,8 +9,6 @@ uninterrupted run started alongside it; a second chain does the same for
 MRN across feedback sessions and bilevel steps (SIGKILL, then SIGINT).
 """
 
-import contextlib
-import io
 import json
 import os
 import re
@@ -25,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
+import cli_runs
 
 from experiments.configs import sac
 from mrn_jax import checkpoint, config as config_lib, logger, train
@@ -238,29 +238,7 @@ def _probe(**changes):
   return c
 
 
-def _cli_main(*args):
-  """``mrn-train args`` in this process: ``(exit code, stdout, stderr)``.
-
-  absl's flags are reset first (the ``--config.<field>`` flags a loaded
-  config file defined are removed), so the call parses its arguments as a
-  fresh launch would.
-  """
-  from absl import flags
-  from experiments import train as cli
-  for name in [n for n in flags.FLAGS if n.startswith("config.")]:
-    delattr(flags.FLAGS, name)
-  flags.FLAGS.unparse_flags()
-  out, err = io.StringIO(), io.StringIO()
-  argv, sys.argv = sys.argv, ["mrn-train", *args]
-  try:
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-      cli.main()
-    code = 0
-  except SystemExit as e:
-    code = e.code
-  finally:
-    sys.argv = argv
-  return code, out.getvalue(), err.getvalue()
+_cli_main = cli_runs.run_cli
 
 
 def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
