@@ -110,6 +110,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import run as ours  # noqa: E402  benchmarks/run.py, beside this file
+from official_learning import harness  # noqa: E402  stdlib only
 
 # Per-domain overrides of the official README's MRN commands (walker_walk;
 # metaworld_door-open-v2); the rest comes from the checkout's yaml files.
@@ -141,18 +142,7 @@ def require_torch():
 
 def check_official_dir(parser, path):
   """Exits via ``parser`` unless ``path`` holds the official code."""
-  how = ("a checkout of the official Meta-Reward-Net code, the public GitHub "
-         "repository RyanLiu112/MRN: `git clone "
-         "https://github.com/RyanLiu112/MRN PATH`, then pass "
-         "--official_dir PATH")
-  if not path:
-    parser.error(f"--official_dir is required: {how}")
-  missing = [f for f in OFFICIAL_FILES
-             if not os.path.isfile(os.path.join(path, f))]
-  if missing:
-    parser.error(f"--official_dir {path!r} lacks {', '.join(missing)}; it "
-                 f"must be {how}")
-  return os.path.abspath(path)
+  return harness.check_official_dir(parser, path, OFFICIAL_FILES)
 
 
 class Config(dict):

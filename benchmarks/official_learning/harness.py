@@ -195,13 +195,16 @@ def child_env(official_dir=None, threads=1):
   return env
 
 
-def check_official_dir(parser, path):
+def check_official_dir(parser, path, files=OFFICIAL_FILES):
+  """Exits via ``parser`` unless ``path`` holds the official code's
+  ``files``; returns its absolute path."""
   how = ("a checkout of the official Meta-Reward-Net code, the public GitHub "
-         "repository RyanLiu112/MRN")
+         "repository RyanLiu112/MRN: `git clone "
+         "https://github.com/RyanLiu112/MRN PATH`, then pass "
+         "--official_dir PATH")
   if not path:
     parser.error(f"--official_dir is required: {how}")
-  missing = [f for f in OFFICIAL_FILES
-             if not os.path.isfile(os.path.join(path, f))]
+  missing = [f for f in files if not os.path.isfile(os.path.join(path, f))]
   if missing:
     parser.error(f"--official_dir {path!r} lacks {', '.join(missing)}; it "
                  f"must be {how}")
