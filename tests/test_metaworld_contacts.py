@@ -30,12 +30,46 @@ def _pairs(model):
   return names | {(b, a) for a, b in names}
 
 
-def _object_colliders(model):
+def _box_corners(model, data, g):
+  signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
+                    for sz in (-1, 1)])
+  return (data.geom_xpos[g] +
+          (signs * model.geom_size[g]) @ data.geom_xmat[g].reshape(3, 3).T)
+
+
+def _inside(model, data, inner, outer):
+  """Whether box ``inner`` lies wholly inside box ``outer`` (same body)."""
+  box = mujoco.mjtGeom.mjGEOM_BOX
+  if (model.geom_type[inner] != box or model.geom_type[outer] != box
+      or model.geom_bodyid[inner] != model.geom_bodyid[outer]):
+    return False
+  local = ((_box_corners(model, data, inner) - data.geom_xpos[outer]) @
+           data.geom_xmat[outer].reshape(3, 3))
+  return bool(np.all(np.abs(local) <= model.geom_size[outer] + 1e-9))
+
+
+def _inner_colliders(model, data):
+  """Object colliders that no hand collider is paired with and that lie
+  inside another collider of their body that the hand meets (the button
+  housing's edges around the rod's hole, paired with the collar only): the
+  hand meets the outer one first, and pairing it with both would double the
+  contact."""
+  pairs = _pairs(model)
+  paired = {b for a, b in pairs if a in scene.HAND_GEOMS}
+  return {model.geom(i).name for i in range(model.ngeom)
+          if model.geom(i).name not in paired
+          and any(_inside(model, data, i, model.geom(o).id) for o in paired
+                  if model.geom(o).name not in scene.HAND_GEOMS)}
+
+
+def _object_colliders(model, data):
   hand = {model.body(n).id for n in HAND_BODIES}
+  inner = _inner_colliders(model, data)
   return [model.geom(i).name for i in range(model.ngeom)
           if model.geom_bodyid[i] not in hand
           and model.geom_group[i] != scene.DRAWN_ONLY_GROUP
-          and model.geom(i).name != "table_body"]
+          and model.geom(i).name != "table_body"
+          and model.geom(i).name not in inner]
 
 
 def _lowest_point_below_hand(model, data, geom):
@@ -72,7 +106,7 @@ def test_every_hand_collider_meets_every_reachable_object_collider(task):
   missing = []
   for hand_geom in scene.HAND_GEOMS:
     reach = _lowest_point_below_hand(model, data, hand_geom)
-    for obj in _object_colliders(model):
+    for obj in _object_colliders(model, data):
       # Static geoms wholly below where this collider can come down to are
       # out of its reach (the base and the table top).
       if _static(model, obj) and _top(model, data, obj) < HAND_FLOOR - reach:
@@ -107,3 +141,90 @@ def test_the_hand_stops_on_top_of_the_button_box():
   finger_tip = data.site_xpos[model.site("rightEndEffector").id][2]
   assert finger_tip > box_top - 0.01, finger_tip
   assert data.qpos[model.jnt_qposadr[model.joint("btnbox_joint").id]] > -0.005
+
+
+def _button_model():
+  model = _model("button-press")
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  disc = [i for i in range(model.ngeom)
+          if model.geom(i).name.startswith("btnGeom")]
+  return model, data, disc
+
+
+def _disc_reach(model, data, disc, direction):
+  """How far the disc's colliders reach from its centre along ``direction``
+  (the support function of their union)."""
+  centre = data.geom_xpos[disc[0]]
+  return max(
+      float((data.geom_xpos[g] - centre) @ direction +
+            np.abs(data.geom_xmat[g].reshape(3, 3).T @ direction)
+            @ model.geom_size[g]) for g in disc)
+
+
+def test_the_button_disc_stays_within_the_round_disc():
+  """The original's disc is a cylinder of radius 0.043 about y. Ours is a
+  regular octagon of apothem 0.0418 (corners at 0.0453): its top is flat,
+  within the round disc, and no corner sticks out (two squares turned 45
+  degrees made an eight-pointed star whose top point, 0.059 over the centre,
+  caught a learned policy's finger tips above the round disc)."""
+  model, data, disc = _button_model()
+  assert _disc_reach(model, data, disc, np.array([0.0, 0.0, 1.0])) <= 0.044
+  angles = np.linspace(0.0, 2 * np.pi, 361)
+  reach = np.array([_disc_reach(model, data, disc,
+                                np.array([np.cos(a), 0.0, np.sin(a)]))
+                    for a in angles])
+  assert reach.max() <= 0.0418 / np.cos(np.pi / 8) + 1e-4, reach.max()
+  assert reach.min() >= 0.0418 - 1e-4, reach.min()  # no face cut in
+  # The disc keeps its depth along the axis (half-length 0.011).
+  assert abs(_disc_reach(model, data, disc, np.array([0.0, -1.0, 0.0]))
+             - 0.011) < 1e-6
+
+
+def test_a_gentle_push_stops_at_the_collar():
+  """The hand at the disc's centre, its mocap moved in at 5 mm a step to
+  where the button would have gone 0.08 m: the original's collar meets the
+  housing around the rod's hole at 0.068 m and holds the button short of
+  success (0.0735 m of travel); without it the button ran on to the disc's
+  stop (0.084 m)."""
+  model, _, _ = _button_model()
+  joint = model.jnt_qposadr[model.joint("btnbox_joint").id]
+  hand = model.body("hand").id
+
+  def tcp(data):
+    return (data.site_xpos[model.site("rightEndEffector").id] +
+            data.site_xpos[model.site("leftEndEffector").id]) / 2
+
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  disc = data.geom_xpos[model.geom("btnGeom").id].copy()
+  target = disc + (0.0, -0.06, 0.0)
+  mocap = target - (tcp(data) - data.xpos[hand])
+  for _ in range(3):  # settle the hand (it sags under ARM_LOAD), re-aim
+    data = mujoco.MjData(model)
+    data.qpos[:3] = mocap - np.asarray(scene.HAND_ORIGIN)
+    data.mocap_pos[0] = mocap
+    data.mocap_quat[0] = scene.HAND_QUAT
+    data.ctrl[:] = (-1.0, 1.0)
+    data.qfrc_applied[2] = -scene.ARM_LOAD  # the arm's weight (hand_z)
+    for _ in range(40):
+      mujoco.mj_step(model, data, nstep=5)
+    mocap = mocap + (target - tcp(data))
+  travel = 0.0
+  for t in range(150):
+    data.mocap_pos[0] = mocap + (0.0, min(0.005 * t, 0.06 - 0.011 + 0.08), 0.0)
+    mujoco.mj_step(model, data, nstep=5)
+    travel = max(travel, -data.qpos[joint])
+  assert 0.06 < travel < 0.0735, travel
+
+
+def test_inner_colliders_are_paired_with_no_hand_collider():
+  """The housing boxes around the rod's hole lie inside ``btnbox_col`` and
+  meet the collar only."""
+  model, data, _ = _button_model()
+  inner = _inner_colliders(model, data)
+  assert {"btnbox_holeTop", "btnbox_holeBottom"} <= inner
+  pairs = _pairs(model)
+  for name in inner:
+    partners = {b for a, b in pairs if a == name}
+    assert partners and not partners & set(scene.HAND_GEOMS), (name, partners)

@@ -3,24 +3,41 @@
 Geometry from ``objects/assets/buttonbox.xml``: the box body sits at the task
 vector; the button slides on ``btnbox_joint`` (axis -y, range -0.06..0,
 stiffness 0.5 towards springref 0.5, damping 1, armature 0.001, mass 0.01 at
-(0, -0.1935, 0)). Colliders (MJX primitives):
+(0, -0.1935, 0)). Colliders (MJX primitives; MJX has no cylinder-box
+collision):
 
-* ``btnGeom`` and ``btnGeom45``: the button's front disc (cylinder r 0.043,
-  half-length 0.011 at y = -0.183; MJX has no cylinder-box collision) as a
-  regular octagonal prism, the union of two square boxes turned 45 degrees
-  about the disc's axis, of the disc's area (apothem 0.0418, corners at
-  0.0453). A single square of that area reaches 0.054 at its corners, 11 mm
-  past the disc, and a learned policy pressed the button there with its
-  finger tips, over the top of the round native disc. In the original the
-  hand pushes this disc and the disc's back face stops on the box front
-  (y = -0.09) after 0.082 m of travel, past the soft joint limit; both
-  contacts are kept.
+* ``btnGeom``, ``btnGeom45``, ``btnGeom90``, ``btnGeom135``: the button's
+  front disc (cylinder r 0.043, half-length 0.011 at y = -0.183) as a
+  regular octagonal prism of apothem 0.0418 (corners at 0.0453), the union
+  of four boxes of half-size 0.0418 x 0.011 x 0.0173 (0.0418 tan 22.5 deg)
+  turned 0, 45, 90 and 135 deg about the disc's axis. Its highest point is
+  0.0418 above the disc's centre, inside the round disc's 0.043. (Two
+  squares turned 45 deg make an eight-pointed star whose points reach
+  0.059, where a learned policy's finger tips catch them above the round
+  disc.) In the original the hand pushes this disc and the disc's back face
+  stops on the box front (y = -0.09) after 0.082 m of travel, past the soft
+  joint limit; both contacts are kept.
+* ``btnCollarTop``, ``btnCollarBottom`` (on the button) against
+  ``btnbox_holeTop``, ``btnbox_holeBottom`` (on the box): the original's
+  collar, a second cylinder (r 0.026, y -0.166 +- 0.008), is 2 mm taller
+  than the housing's hole for the rod (z +- 0.024). At 0.068 m of travel
+  its back face meets the box front, a stiff stop for 2 mm (normal along
+  y); then it slides on squeezed between the hole's top and bottom (normal
+  along z, friction 1), so a gentle push stops short of success (0.0735 m).
+  Here the collar's rim where it overlaps the hole's edges is two thin
+  boxes (half 0.01 x 0.008 x 0.004 at z +- 0.022, reaching +- 0.026), and
+  the housing above and below the hole is two boxes (half 0.12 x 0.102 x
+  0.048 at z +- 0.072). Each collar box meets its housing box and the
+  hand (which reaches the rod between the disc and the box front). The
+  housing boxes lie inside ``btnbox_col``, which the hand meets first, so
+  they are not paired with the hand (that would double its contact with the
+  box); they are in ``HOUSING_GROUP``, not drawn by default.
 * ``btnbox_col``: one box over the envelope of the four buttonbox boxes
-  (x +-0.12, y -0.09..0.114, z +-0.12); the hole they leave for the rod is not
-  needed because only the disc and the hand are paired with it.
+  (x +-0.12, y -0.09..0.114, z +-0.12); the hand and the disc meet it.
 
-Every hand collider meets every one of these three, from every side (the
-hand stops on the box's top and sides as on its front, as in the original).
+Every hand collider meets the disc, the collar, the rod and ``btnbox_col``,
+from every side (the hand stops on the box's top and sides as on its front, as in the
+original).
 """
 
 import jax.numpy as jnp
@@ -32,32 +49,53 @@ OBJ_OFFSET = (0.0, -0.193, 0.0)
 HOLE_OFFSET = (0.0, -0.1, 0.0)  # site 'hole' on body 'box'
 BUTTON_START_OFFSET = (0.0, -0.1935, 0.0)  # site 'buttonStart'
 
-_WORLDBODY = """
+# Geom group of colliders inside another collider that the hand meets: they
+# collide only with their own object partners, and are not drawn by default.
+HOUSING_GROUP = 3
+
+_WORLDBODY = f"""
 <body name="box" pos="0 0.9 0.115">
   <geom name="btnbox_col" type="box" pos="0 0.012 0" size="0.12 0.102 0.12"
         rgba="0.7 0.5 0 1"/>
+  <geom name="btnbox_holeTop" type="box" pos="0 0.012 0.072"
+        size="0.12 0.102 0.048" group="{HOUSING_GROUP}" rgba="0.7 0.5 0 1"/>
+  <geom name="btnbox_holeBottom" type="box" pos="0 0.012 -0.072"
+        size="0.12 0.102 0.048" group="{HOUSING_GROUP}" rgba="0.7 0.5 0 1"/>
   <site name="buttonStart" pos="0 -0.1935 0" size="0.005" rgba="0 0.8 0 1"/>
   <site name="hole" pos="0 -0.1 0" size="0.005" rgba="0 0.8 0 1"/>
   <body name="button">
     <inertial pos="0 -0.1935 0" mass="0.01" diaginertia="0.001 0.001 0.001"/>
     <joint name="btnbox_joint" type="slide" axis="0 -1 0" range="-0.06 0"
            springref="0.5" stiffness="0.5" damping="1" armature="0.001"/>
+    <geom name="btnCollarTop" type="box" pos="0 -0.166 0.022"
+          size="0.01 0.008 0.004" rgba="0.15 0.15 0.15 1" mass="0"/>
+    <geom name="btnCollarBottom" type="box" pos="0 -0.166 -0.022"
+          size="0.01 0.008 0.004" rgba="0.15 0.15 0.15 1" mass="0"/>
     <geom name="btnRod" type="capsule" pos="0 -0.128 0" euler="1.5708 0 0"
           size="0.021 0.039" rgba="0.15 0.15 0.15 1" mass="0"/>
-    <geom name="btnGeom" type="box" pos="0 -0.183 0"
-          size="0.0418 0.011 0.0418" rgba="0.6 0 0 1" mass="0"/>
+    <geom name="btnGeom" type="box" pos="0 -0.183 0" euler="0 0.0000000 0"
+          size="0.0418 0.011 0.01731" rgba="0.6 0 0 1" mass="0"/>
     <geom name="btnGeom45" type="box" pos="0 -0.183 0" euler="0 0.7853982 0"
-          size="0.0418 0.011 0.0418" rgba="0.6 0 0 1" mass="0"/>
+          size="0.0418 0.011 0.01731" rgba="0.6 0 0 1" mass="0"/>
+    <geom name="btnGeom90" type="box" pos="0 -0.183 0" euler="0 1.5707963 0"
+          size="0.0418 0.011 0.01731" rgba="0.6 0 0 1" mass="0"/>
+    <geom name="btnGeom135" type="box" pos="0 -0.183 0" euler="0 2.3561945 0"
+          size="0.0418 0.011 0.01731" rgba="0.6 0 0 1" mass="0"/>
   </body>
 </body>
 """
 
 # buttonbox_col contacts (solref 0.01, solimp 0.99 0.99 0.01); the disc's
-# stop on the box front needs them stiff, as in the original.
-_DISC = ("btnGeom", "btnGeom45")
+# stop on the box front and the collar's on the hole's edges need them
+# stiff, as in the original.
+_DISC = ("btnGeom", "btnGeom45", "btnGeom90", "btnGeom135")
+_COLLAR = (("btnCollarTop", "btnbox_holeTop"),
+           ("btnCollarBottom", "btnbox_holeBottom"))
 _PAIRS = (scene.all_hand_pairs(_DISC + ("btnRod", "btnbox_col")) +
           tuple((disc, "btnbox_col", scene.OBJECT_CONTACT) for disc in _DISC) +
-          scene.PAD_TABLE_PAIRS)
+          scene.PAD_TABLE_PAIRS +
+          tuple((c, h, scene.OBJECT_CONTACT) for c, h in _COLLAR) +
+          scene.all_hand_pairs(tuple(c for c, _ in _COLLAR)))
 
 
 class ButtonPress(base.SawyerEnv):
