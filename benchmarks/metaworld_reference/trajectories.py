@@ -18,9 +18,9 @@ state, since collision depends only on positions).
       native: where the hand stops, the button's travel, the contacts,
       the observation at steps 0 and 1)
   python benchmarks/metaworld_reference/trajectories.py ours \\
-      --task button-press --out traj/bp_s3 [--fix octagon collar] [--set k=v]
-      replays the same policy on ours with a candidate model change
-      (``FIXES``, monkeypatched, out of tree) or config overrides and prints
+      --task button-press --out traj/bp_s3 [--set k=v]
+      replays the same policy on ours with env config overrides (a
+      candidate change of the model's parameters) and prints
       its success and per-episode agreement with the recorded native side
   (native side, run by ``record`` in the reference venv:
    trajectories.py native TASK POLICY.npz OUT.npz --vectors V.npy)
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 
@@ -345,65 +344,8 @@ def _v(x):
   return "(" + ", ".join(f"{c:.3f}" for c in x) + ")"
 
 
-# Candidate model changes, applied out of tree (monkeypatched) by ``ours --fix``.
-def _fix_octagon():
-  """button-press: the disc as a true regular octagon, the union of four
-  boxes (half-sizes apothem x apothem tan 22.5 deg, turned 0/45/90/135 deg
-  about the disc's axis). The model's two squares (0 and 45 deg) make an
-  eight-pointed star: the 45-degree square's corner reaches 0.059 m above
-  the disc's centre, 16 mm over the round disc (0.043)."""
-  from mrn_jax.envs.metaworld import button_press as bp, scene  # pylint: disable=import-outside-toplevel
-  a, h = 0.0418, 0.0418 * np.tan(np.pi / 8)
-  names = ("btnGeom", "btnGeom45", "btnGeom90", "btnGeom135")
-  boxes = "\n".join(
-      f'<geom name="{g}" type="box" pos="0 -0.183 0" euler="0 {k * np.pi / 4:.7f} 0"'
-      f' size="{a} 0.011 {h:.5f}" rgba="0.6 0 0 1" mass="0"/>'
-      for k, g in enumerate(names))
-  body = re.sub(r'<geom name="btnGeom" .*?/>\s*<geom name="btnGeom45" .*?/>',
-                boxes, bp._WORLDBODY, flags=re.S)  # pylint: disable=protected-access
-  assert body != bp._WORLDBODY  # pylint: disable=protected-access
-  bp._WORLDBODY = body  # pylint: disable=protected-access
-  bp._PAIRS = (scene.all_hand_pairs(names + ("btnRod", "btnbox_col")) +  # pylint: disable=protected-access
-               tuple((g, "btnbox_col", scene.OBJECT_CONTACT) for g in names) +
-               scene.PAD_TABLE_PAIRS)
-
-
-def _fix_collar():
-  """button-press: the button's collar (the original's second cylinder,
-  r 0.026, y -0.166 +- 0.008, in buttonbox.xml) and the housing's top and
-  bottom boxes around the rod's hole (z beyond +-0.024). The collar is 2 mm
-  taller than the hole: natively its back face meets the box front at
-  0.068 m of travel, a stiff stop (normal along y) for the first 2 mm, then
-  (the z overlap smaller) it slides on squeezed between the two boxes
-  (normal along z, 2 mm deep, friction 1). Stood for by two thin boxes (the
-  collar's rim where it overlaps the hole's edges: half 0.01 x 0.008 x
-  0.004 at z +-0.022, reaching +-0.026), paired with the two boxes only;
-  box-box contact takes the same least-penetration normal."""
-  from mrn_jax.envs.metaworld import button_press as bp, scene  # pylint: disable=import-outside-toplevel
-  collar = "\n".join(
-      f'<geom name="btnCollar{k}" type="box" pos="0 -0.166 {z}"'
-      f' size="0.01 0.008 0.004" rgba="0.15 0.15 0.15 1" mass="0"/>'
-      for k, z in (("Top", 0.022), ("Bottom", -0.022)))
-  holes = "\n".join(
-      f'<geom name="btnbox_hole{k}" type="box" pos="0 0.012 {z}"'
-      f' size="0.12 0.102 0.048" group="2" rgba="0.7 0.5 0 0.3"/>'
-      for k, z in (("Top", 0.072), ("Bottom", -0.072)))
-  body = bp._WORLDBODY.replace('<body name="button">',  # pylint: disable=protected-access
-                               holes + '\n  <body name="button">')
-  body = body.replace('<geom name="btnRod"', collar + '\n    <geom name="btnRod"')
-  bp._WORLDBODY = body  # pylint: disable=protected-access
-  bp._PAIRS = bp._PAIRS + tuple(  # pylint: disable=protected-access
-      (f"btnCollar{k}", f"btnbox_hole{k}", scene.OBJECT_CONTACT)
-      for k in ("Top", "Bottom"))
-
-
-FIXES = {"octagon": _fix_octagon, "collar": _fix_collar}
-
-
 def ours(args):
   import policy_export  # pylint: disable=import-outside-toplevel
-  for fix in args.fix or ():
-    FIXES[fix]()
   overrides = {}
   for kv in args.set or ():
     k, v = kv.split("=", 1)
@@ -413,7 +355,7 @@ def ours(args):
   _, rec = _our_rollout(args.task, vectors, act, overrides)
   o, n = _load(args.out)
   s = rec["success"].max(1)
-  print(f"{overrides} {args.fix or []}: success ours {s.mean():.2f} (recorded ours "
+  print(f"{overrides}: success ours {s.mean():.2f} (recorded ours "
         f"{o['success'].max(1).mean():.2f}, native {n['success'].max(1).mean():.2f});"
         f" agreement with native {(s == n['success'].max(1)).mean():.2f}")
   return rec
@@ -441,8 +383,6 @@ def main(argv=None):
     p.add_argument("--no_contacts", action="store_true",
                    help="analyze: skip our contact pass")
     p.add_argument("--set", nargs="*", help="ours: config overrides k=v")
-    p.add_argument("--fix", nargs="*", choices=sorted(FIXES),
-                   help="ours: candidate model changes, out of tree")
   args = parser.parse_args(argv)
   if args.command == "native":
     native(args.task, args.policy, args.out, np.load(args.vectors))
