@@ -141,9 +141,15 @@ def _train(config, workdir, stop_when=None, catch_all=False):
   from mrn_jax.rl import networks
   dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
   dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
+  try:  # a bad algo is reported by train() below, in one line
+    on_policy = config_lib.algorithm(config).on_policy
+  except (KeyError, AttributeError):
+    on_policy = True
+  ratio = ("" if on_policy else
+           f", update-to-data ratio {config.get('update_to_data')}")
   print(f"mrn_jax: {config.algo} on {config.task}, {config.num_train_steps} "
-        f"steps, {dtype} matmuls (sac.matmul_dtype={config.sac.matmul_dtype}),"
-        f" workdir {workdir}", flush=True)
+        f"steps, {dtype} matmuls (sac.matmul_dtype={config.sac.matmul_dtype})"
+        f"{ratio}, workdir {workdir}", flush=True)
   try:
     return 0, None, train.train(config, workdir, stop_when=stop_when)
   except (config_lib.ConfigError, logger.RunDirError,

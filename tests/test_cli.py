@@ -253,3 +253,16 @@ def test_an_unreachable_coordinator_fails_in_one_line(tmp_path):
   assert len(lines) == 1, out.stderr[-3000:]
   assert lines[0].startswith(f"error: cannot reach the coordinator "
                              f"127.0.0.1:{port}"), lines[0]
+
+
+def test_the_first_line_states_the_update_to_data_ratio(tmp_path):
+  """The run's first console line names the ratio (off-policy algorithms).
+  The workdir is a file, so the run stops after that line, before anything
+  is compiled."""
+  workdir = tmp_path / "a_file"
+  workdir.write_text("")
+  code, out, err = _main("--config", SAC, "--workdir", str(workdir),
+                         "--config.update_to_data=0.5", "--config.num_envs=2")
+  assert code == 2 and "is not a directory" in err, err
+  assert out.splitlines()[0].startswith("mrn_jax: sac on cheetah_run"), out
+  assert ", update-to-data ratio 0.5, workdir " in out.splitlines()[0], out
