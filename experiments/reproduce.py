@@ -31,7 +31,7 @@ one core. At the end (and with ``--report_only``) it writes
   return (DMC) or success rate (Meta-world) against env steps;
 * ``results.md``: the final value of each cell (mean ± std over seeds) and
   the critic's Q-error (``eval/q_mse_normalized``), next to the paper's
-  Table 1 where REFERENCE.md gives one (it gives no final returns).
+  Table 1 where the paper gives one (it gives no final returns there).
 
 Examples::
 
@@ -56,7 +56,7 @@ CONFIGS = os.path.join(_HERE, "configs")
 DMC = ("walker_walk", "cheetah_run", "quadruped_walk")
 METAWORLD = ("button-press", "window-open", "door-open", "drawer-open",
              "sweep-into", "hammer")
-# The paper's Table 1 (REFERENCE.md §3): Q-function MSE, mean ± std of 10.
+# The paper's Table 1: Q-function MSE, mean ± std of 10 seeds.
 PAPER_Q_MSE = {("walker_walk", "pebble"): "0.12 ± 0.04",
                ("walker_walk", "mrn"): "0.10 ± 0.02",
                ("walker_walk", "sac"): "0.07 ± 0.02",

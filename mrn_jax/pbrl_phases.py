@@ -3,7 +3,7 @@
 The learner-agnostic half of the PbRL trainers: the preference learner's
 state (:class:`PbRLState`), recording episodes for queries, the feedback
 session with its label budget, counters and accuracy, one session per seed
-under the seed vmap, and the schedule of sessions (REFERENCE.md §1: the
+under the seed vmap, and the schedule of sessions (the official code's: the
 first, uniform, session at ``num_seed_steps + num_unsup_steps``, then one
 every ``num_interact`` env steps while labels remain), run between chunks.
 

@@ -6,7 +6,7 @@ PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
 :class:`mrn_jax.train.Trainer`. What each algorithm adds to PEBBLE is its
 row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
 unlabelled pairs, pseudo-labels, cropping), RUNE's bonus on the reward the
-SAC update sees, MRN's bilevel step. Schedule (REFERENCE.md §1):
+SAC update sees, MRN's bilevel step. Schedule (the official scripts'):
 
 * steps < ``num_seed_steps``: random actions, no updates;
 * then ``num_unsup_steps`` of SAC on the k-NN state-entropy reward;
@@ -77,7 +77,7 @@ class PbRLPhases(RewardPhases):
   def update_reward(self, ts, batch):
     """The reward the SAC update sees on a batch of the buffer: its stored
     (relabelled) r̂, plus for RUNE β_t · ensemble std of r̂ on the batch,
-    with β_t = β_0 (1 − ρ)^t at the current env step t (REFERENCE §1)."""
+    with β_t = β_0 (1 − ρ)^t at the current env step t (RUNE's decay)."""
     if not self.algorithm.rune:
       return batch.reward
     params, r = ts.pbrl.reward.params, self.config.rune
@@ -242,7 +242,7 @@ class PbRLPhases(RewardPhases):
   def after_session(self, ts, first, keys):
     """After a session: relabel the buffer with the new r̂; at the first,
     reset the critic (fresh parameters and optimizer) and run
-    ``reset_update`` catch-up SAC updates (REFERENCE §1, PEBBLE).
+    ``reset_update`` catch-up SAC updates (PEBBLE's critic reset).
 
     ``first`` is traced, so the first and later sessions share one program.
     """

@@ -3,8 +3,7 @@
 
 The reward learning is :class:`mrn_jax.pbrl_phases.RewardPhases`, shared
 with the SAC trainer (state, feedback sessions, label budget, seeds). What
-PrefPPO adds, following B-Pref's ``OnPolicyRewardAlgorithm`` (REFERENCE.md
-§1, "PrefPPO (B-Pref)"):
+PrefPPO adds, following B-Pref's ``OnPolicyRewardAlgorithm``:
 
 * every env step goes into the episode store (raw observation, executed
   action, true reward for the teacher); queries are drawn from it;

@@ -40,7 +40,7 @@ def true_reward(ts, obs, action, next_state):
 
 
 def learned_reward(ts, obs, action, next_state):
-  """PrefPPO's reward: the reward ensemble's mean r̂ψ(s, a) (REFERENCE §1)
+  """PrefPPO's reward: the reward ensemble's mean r̂ψ(s, a)
   of the raw observation and the executed (clipped) action, as B-Pref's
   ``r_hat_batch`` on each step's (obs, clipped action). In the unsupervised
   phase :class:`mrn_jax.ppo.prefppo.PrefPPOPhases` replaces it with the

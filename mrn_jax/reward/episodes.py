@@ -147,7 +147,7 @@ def _recent_slots(store: EpisodeStore, age: jax.Array) -> jax.Array:
 def recent_mean_return(store: EpisodeStore, n: int = 10) -> jax.Array:
   """Mean true return of the last ``min(n, num_stored)`` episodes (0 if none).
 
-  This feeds the teacher's margin (REFERENCE §2: last 10 training episodes).
+  This feeds the teacher's margin (B-Pref's: the last 10 training episodes).
   """
   age = jnp.arange(n)
   returns = store.reward[_recent_slots(store, age)].sum(-1)

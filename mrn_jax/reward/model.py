@@ -1,4 +1,4 @@
-"""Reward ensemble: members stacked on a leading parameter axis (REFERENCE §1).
+"""Reward ensemble: members stacked on a leading parameter axis.
 
 Each member is an MLP on concat(obs, action) with ``depth`` hidden layers of
 ``hidden_size`` LeakyReLU units, one linear output and a tanh (B-Pref's
@@ -115,7 +115,7 @@ def reward_std(params: dict, obs: jax.Array, action: jax.Array) -> jax.Array:
 
 def make_reward_optimizer(learning_rate: float = 3e-4
                           ) -> optax.GradientTransformation:
-  """The one Adam over all members (lr 3e-4, betas 0.9/0.999, REFERENCE §1)."""
+  """The one Adam over all members (lr 3e-4, betas 0.9/0.999, as B-Pref's)."""
   return optax.adam(learning_rate, b1=0.9, b2=0.999)
 
 

@@ -139,7 +139,7 @@ def recent_first_steps(dataset: PreferenceDataset, n: int,
                        key: jax.Array | None = None,
                        offset: int = 0) -> FirstStepPreferences:
   """MRN's outer-loss preferences: the most recent ``n`` pairs, shuffled if a
-  key is given (REFERENCE §1, bilevel step 5), at step ``offset`` of the
+  key is given (the official bilevel step's), at step ``offset`` of the
   stored segments (:func:`first_steps`). With fewer than ``n`` stored pairs
   the missing ones have weight 0. Requires count ≥ 1."""
   index, valid = recent_indices(dataset, n, key)

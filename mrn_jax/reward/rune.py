@@ -1,4 +1,4 @@
-"""RUNE's exploration bonus (REFERENCE §1): β_t · ensemble std of r̂.
+"""RUNE's exploration bonus: β_t · ensemble std of r̂.
 
 The std is the population one (ddof 0).
 """

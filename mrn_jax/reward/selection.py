@@ -1,4 +1,4 @@
-"""Query selection (``feed_type``, REFERENCE §1 and B-Pref).
+"""Query selection (``feed_type``, B-Pref's).
 
 0 uniform: random pairs. 1 disagreement: draw ``num_queries × large_batch``
 candidates, keep the ``num_queries`` with the highest ensemble standard

@@ -1,4 +1,4 @@
-"""One feedback session, composed from the pure pieces (REFERENCE §1).
+"""One feedback session, composed from the pure pieces.
 
 select queries → teacher labels them (thresholds from the last 10 training
 episodes) → append the non-skipped pairs → supervised reward training. It is

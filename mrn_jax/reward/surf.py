@@ -1,4 +1,4 @@
-"""SURF: semi-supervised reward learning with temporal cropping (REFERENCE §1).
+"""SURF: semi-supervised reward learning with temporal cropping.
 
 Segments are stored with ``window`` = 5 extra steps on each side
 (H + 2·window = 60 steps); the teacher labels the central H = 50 steps

@@ -1,4 +1,4 @@
-"""Scripted B-Pref teachers (REFERENCE §2), as pure labelling functions.
+"""Scripted B-Pref teachers, as pure labelling functions.
 
 A teacher maps the true per-step rewards of P segment pairs to labels
 (P,) in {0, 1, 0.5} (probability that segment 1 is preferred) and a validity

@@ -1,4 +1,4 @@
-"""Supervised reward training session (REFERENCE §1, B-Pref ``train_reward``).
+"""Supervised reward training session (B-Pref's ``train_reward``).
 
 One session: up to ``max_epochs`` (``reward_update``) epochs over all
 ``count`` labelled pairs. Every epoch each member gets its own shuffle of the

@@ -1,6 +1,6 @@
 """Soft actor-critic as pure functions over one state pytree.
 
-Follows B-Pref's SAC (REFERENCE.md §1): twin critics, tanh-Gaussian actor,
+Follows B-Pref's SAC: twin critics, tanh-Gaussian actor,
 learnable temperature (target entropy −|A|), soft target updates every
 ``target_update_period`` updates, actor and α updated after the critic.
 
