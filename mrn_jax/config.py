@@ -118,7 +118,8 @@ def validate(config) -> None:
   if "num_devices" in config:
     _check(isinstance(config.num_devices, int) and config.num_devices >= 0,
            "num_devices", "must be an int >= 0 (0: all local devices)")
-  for field in ("num_envs", "num_train_steps", "batch_size", "eval_frequency", "num_eval_episodes", "log_frequency",
+  for field in ("num_envs", "num_train_steps", "batch_size", "eval_frequency",
+                "num_eval_episodes", "log_frequency",
                 "sac.hidden_dim", "sac.hidden_depth",
                 "sac.target_update_period", "sac.actor_update_period"):
     _positive_int(config, field)
