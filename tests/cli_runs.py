@@ -25,7 +25,7 @@ def run_cli(*args):
       cli.main()
     code = 0
   except SystemExit as e:
-    code = e.code
+    code = 0 if e.code is None else e.code  # sys.exit() is success
   finally:
     sys.argv = argv
   return code, out.getvalue(), err.getvalue()

@@ -1,5 +1,5 @@
-"""End to end through the CLI: a tiny SAC run writes its run directory, a
-second launch on the same workdir resumes from the checkpoint, and bad input
+"""End to end through the CLI: a SAC run on the probe writes its run
+directory, a second launch on the same workdir resumes from the checkpoint, and bad input
 (a table of them) fails in one line before anything is compiled."""
 
 import csv
@@ -28,40 +28,44 @@ def _rows(workdir):
     return list(csv.DictReader(f))
 
 
-def test_sac_cli_run_on_cheetah_writes_the_run_directory(tmp_path):
+# The probe's run, in this process, with the test run's compilation cache
+# (tests/conftest.py): the two tests below compile the same programs once.
+_CACHE = "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", "")
+PROBE_RUN = ["--config", "experiments/configs/sac.py:tiny", _CACHE,
+             "--config.task=point_probe",
+             "--config.env_overrides.episode_length=50",
+             "--config.progress_bar=False", "--config.log_frequency=100",
+             "--config.eval_frequency=200", "--config.checkpoint_frequency=100",
+             "--config.num_seed_steps=100", "--config.replay_capacity=1000"]
+
+
+def test_sac_cli_run_writes_the_run_directory(tmp_path):
   workdir = str(tmp_path / "run")
-  out = _cli("--config", "experiments/configs/sac.py:tiny", "--workdir",
-             workdir, "--compilation_cache=", "--config.progress_bar=False",
-             "--config.log_frequency=250", "--config.eval_frequency=500",
-             "--config.num_seed_steps=250", "--config.num_train_steps=500")
-  assert out.returncode == 0, out.stderr[-3000:]
-  assert "true return" in out.stdout
+  code, out, err = cli_runs.run_cli(*PROBE_RUN, "--workdir", workdir,
+                                    "--config.num_train_steps=200")
+  assert code == 0, err[-3000:]
+  assert "true return" in out
   rows = _rows(workdir)
-  assert [int(r["step"]) for r in rows] == [0, 250, 500]
+  assert [int(r["step"]) for r in rows] == [0, 100, 200]
   assert float(rows[-1]["training/updates_fraction"]) == 1.0
   assert float(rows[-1]["training/critic_loss"]) > 0
   assert rows[-1]["eval/episode_return"] != ""
   config = json.load(open(os.path.join(workdir, "config.json")))
-  assert config["algo"] == "sac" and config["task"] == "cheetah_run"
+  assert config["algo"] == "sac" and config["task"] == "point_probe"
   assert os.listdir(os.path.join(workdir, "tb"))
-  assert os.listdir(os.path.join(workdir, "checkpoints"))
+  assert sorted(os.listdir(os.path.join(workdir, "checkpoints"))) == [
+      "100", "200"]
 
 
 def test_relaunch_resumes_from_the_checkpoint(tmp_path):
   workdir = str(tmp_path / "run")
-  common = ["--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
-            f"--compilation_cache={tmp_path / 'cache'}",
-            "--config.task=point_probe", "--config.env_overrides.episode_length=50",
-            "--config.progress_bar=False", "--config.log_frequency=100",
-            "--config.eval_frequency=200", "--config.checkpoint_frequency=100",
-            "--config.num_seed_steps=100", "--config.replay_capacity=1000"]
-  first = _cli(*common, "--config.num_train_steps=200")
-  assert first.returncode == 0, first.stderr[-3000:]
+  common = [*PROBE_RUN, "--workdir", workdir]
+  code, _, err = cli_runs.run_cli(*common, "--config.num_train_steps=200")
+  assert code == 0, err[-3000:]
   before = _rows(workdir)
-  second = _cli(*common, "--config.num_train_steps=400")
-  assert second.returncode == 0, second.stderr[-3000:]
-  assert "resuming from the checkpoint at step 200" in second.stdout, (
-      second.stdout[-2000:])
+  code, out, err = cli_runs.run_cli(*common, "--config.num_train_steps=400")
+  assert code == 0, err[-3000:]
+  assert "resuming from the checkpoint at step 200" in out, out[-2000:]
   rows = _rows(workdir)
   steps = [int(r["step"]) for r in rows]
   assert steps == [0, 100, 200, 300, 400], steps  # resumed at 200

@@ -120,15 +120,17 @@ def _wait_for_row(workdir, step, procs, timeout=300):
 
 
 def test_a_failed_process_stops_the_others_with_its_name(tmp_path):
-  """Process 1 of 2 is stopped (SIGTERM, exit 143) after step 200: it saves
+  """Process 1 of 2 is stopped (SIGTERM, exit 143) once both have logged
+  step 200: it saves
   its checkpoint and says so to the others; process 0 stops at its next
   chunk boundary with a checkpoint, naming process 1 and its exit (exit 3),
   instead of training on and waiting at the final barrier for ever."""
-  common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
+  # SAC's probe: the failure's path is the same for every algorithm, and
+  # SAC's programs trace and compile in a fraction of MRN's time.
+  common = ["--config", os.path.join(ROOT, "experiments/configs/sac.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
             "--config.num_train_steps=100000", "--config.eval_frequency=200",
-            "--config.replay_capacity=400",  # the programs of the test above
-            "--config.sac.matmul_dtype=float32", _CACHE]
+            "--config.replay_capacity=400", _CACHE]
   cli = [sys.executable, os.path.join(ROOT, "experiments", "train.py")]
   port = _free_port()
   workdir = tmp_path / "multi"
@@ -139,7 +141,8 @@ def test_a_failed_process_stops_the_others_with_its_name(tmp_path):
       cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
       text=True) for i in range(2)]
   try:
-    _wait_for_row(workdir / "process_1", 200, procs)
+    for i in range(2):  # both are training (neither still compiling)
+      _wait_for_row(workdir / f"process_{i}", 200, procs)
     procs[1].send_signal(signal.SIGTERM)
     outputs = [p.communicate(timeout=120)[0] for p in procs]
   finally:
@@ -154,7 +157,7 @@ def test_a_failed_process_stops_the_others_with_its_name(tmp_path):
   for i in range(2):  # each stopped with a checkpoint, far from the end
     steps = sorted(int(s) for s in os.listdir(
         workdir / f"process_{i}" / "checkpoints") if s.isdigit())
-    assert steps and 200 <= steps[-1] < 100000, (i, steps)
+    assert steps and 200 <= steps[-1] < 100000, (i, steps, outputs[i][-3000:])
 
 
 def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):

@@ -30,8 +30,8 @@ GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED]
 
 
 def test_every_task_is_covered_by_a_reset_step_test():
-  # ... and every task crosses episode boundaries in one of the two tests
-  # below (GENERIC in the first, FAMILY_TESTED in the second).
+  # (GENERIC tasks also cross episode boundaries there; the family-tested
+  # families cross them below.)
   assert set(GENERIC) | set(FAMILY_TESTED) == set(envs.list_tasks())
   assert not set(FAMILY_TESTED) - set(envs.list_tasks())
   assert {"cheetah_run", "walker_walk", "point_probe"} <= set(GENERIC)
@@ -55,13 +55,31 @@ def test_task_resets_and_steps_without_nan(name):
 
 
 # The family-tested tasks' own rollouts start from a reset and stay inside one
-# episode; here each crosses three boundaries in 4-step episodes (one compile).
+# episode; here one task of each such family crosses three boundaries in
+# 4-step episodes (one compile each). The six Meta-world tasks share the
+# boundary's code (the wrappers, ``SawyerEnv.reset`` drawing a task vector and
+# ``SawyerEnv.step``), and their own resets and steps are compiled in
+# test_metaworld_part1/part2, so one of them stands for the family here.
+# quadruped_walk is quadruped_run's env class with another target speed:
+# quadruped_run crosses its boundaries in the generic test above.
 BOUNDARY_LENGTH, BOUNDARY_STEPS = 4, 13
+FAMILY_BOUNDARY = {"metaworld": "drawer-open", "quadruped": "quadruped_run"}
 
 
-@pytest.mark.parametrize("name", sorted(FAMILY_TESTED))
-def test_family_task_crosses_episode_boundaries(name):
-  env = envs.make(name, num_envs=NUM_ENVS, episode_length=BOUNDARY_LENGTH)
+def test_every_family_crosses_episode_boundaries_in_a_test():
+  assert FAMILY_BOUNDARY["quadruped"] in GENERIC
+  metaworld = {name for name in envs.list_tasks()
+               if envs.get_spec(name).family == "metaworld"}
+  assert FAMILY_BOUNDARY["metaworld"] in metaworld
+  assert set(FAMILY_TESTED) == metaworld | {"quadruped_walk"}
+  from mrn_jax.envs import quadruped
+  for name in ("quadruped_walk", "quadruped_run"):
+    assert type(envs.make(name).unwrapped) is quadruped.Move
+
+
+def test_a_metaworld_task_crosses_episode_boundaries():
+  env = envs.make(FAMILY_BOUNDARY["metaworld"], num_envs=NUM_ENVS,
+                  episode_length=BOUNDARY_LENGTH)
   _, record = episode_checks.make_boundary_rollout(
       env, NUM_ENVS, BOUNDARY_STEPS)(jax.random.PRNGKey(0))
   episode_checks.assert_episode_boundaries(record, BOUNDARY_LENGTH)

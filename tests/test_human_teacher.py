@@ -1,6 +1,6 @@
 """A person as the teacher: the session cut at the labels, the recorded
 physics positions, and the config checks (no browser here; see
-tests/test_label_browser.py and tests/test_person_run.py)."""
+tests/test_label_browser.py)."""
 
 import os
 

@@ -280,9 +280,12 @@ def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
 
   config = pebble.get_config("tiny")  # cheetah_run, 5 pairs per session
   config.reward.teacher = "human"
-  config.num_train_steps = 2000  # sessions at 1000 and 1500
-  config.checkpoint_frequency = 500
-  config.video_frequency = 2000  # and a video of the policy at the end
+  config.num_seed_steps = config.unsup.num_unsup_steps = 250
+  config.reward.num_interact = 250
+  config.num_train_steps = 1000  # sessions at 500 and 750
+  config.log_frequency = config.checkpoint_frequency = 250
+  config.eval_frequency = 1000
+  config.video_frequency = 1000  # and a video of the policy at the end
   config.progress_bar = False
   screenshot = os.environ.get("MRN_SCREENSHOT") == "1"
   if not screenshot:  # tiny videos; the screenshot uses the default size
@@ -336,9 +339,9 @@ def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
       (0, 4, "right"), (1, 0, "left"), (1, 1, "right"), (1, 2, "left"),
       (1, 3, "right"), (1, 4, "left")]
   from mrn_jax import render
-  video = render.video_info(os.path.join(workdir, "videos", "step_2000.mp4"))
+  video = render.video_info(os.path.join(workdir, "videos", "step_1000.mp4"))
   assert video["codec"] == "h264" and video["frames"] == 250  # 1 episode
-  assert ("eval/video", 2000) in _image_summaries(os.path.join(workdir, "tb"))
+  assert ("eval/video", 1000) in _image_summaries(os.path.join(workdir, "tb"))
   template = train.Trainer(config).init_run_state()
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   final = ckpt.restore_latest(template)
@@ -353,8 +356,8 @@ def test_a_tiny_cheetah_run_is_labelled_in_the_page_and_resumes_from_the_log(
 
   # A relaunch from the checkpoint before session 1 reuses its labels: it
   # asks nothing (no page is open) and ends where the first run ended.
-  assert ckpt.steps() == [1500, 2000]
-  ckpt.manager.delete(2000)
+  assert ckpt.steps() == [750, 1000]
+  ckpt.manager.delete(1000)
   train.train(config, workdir)
   again = checkpoint.Checkpointer(
       os.path.join(workdir, "checkpoints")).restore_latest(template)
