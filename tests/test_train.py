@@ -130,30 +130,47 @@ def test_skip_teacher_never_exceeds_the_budget(tmp_path, monkeypatch):
   assert any(n < 5 for n in per_session[:2]), per_session  # skipped pairs
 
 
+def _distinct_pairs(prefs, count):
+  pairs = np.concatenate([np.asarray(prefs.obs0[:count]).reshape(count, -1),
+                          np.asarray(prefs.obs1[:count]).reshape(count, -1)],
+                         axis=1)
+  return len({p.tobytes() for p in pairs})
+
+
 def test_k_center_selection_in_the_trainer(tmp_path):
   """Feed types 3, 4 and 5 (k-center on all candidates, on the most
-  disagreeing half, on the highest-entropy half), one 400-step PEBBLE probe
-  run each, in this process (the train chunk and the evaluation compile for
-  the first and load from the compilation cache after; each type compiles
-  its own session). Two sessions of 5 labels, the first uniform (the
-  trainer's rule) and the second k-center against the first's pairs: every
-  run completes both sessions and spends its budget of 10 exactly, and its
-  10 labelled pairs are 10 different pairs (k-center picks the candidate
-  farthest from the labelled and picked ones, never one twice)."""
-  for feed_type in (3, 4, 5):
-    workdir = str(tmp_path / str(feed_type))
-    config = _probe(pebble, num_train_steps=400,
-                    **{"reward.feed_type": feed_type,
-                       "reward.max_feedback": 10})
-    final = train.train(config, workdir)
-    assert final["pbrl/num_sessions"] == 2, (feed_type, final)
-    assert final["pbrl/total_feedback"] == 10, (feed_type, final)
-    assert final["pbrl/labelled_pairs"] == 10, (feed_type, final)
-    prefs = _final_state(config, workdir).pbrl.prefs
-    assert int(prefs.count) == 10, feed_type
-    pairs = np.concatenate([np.asarray(prefs.obs0).reshape(10, -1),
-                            np.asarray(prefs.obs1).reshape(10, -1)], axis=1)
-    assert len({p.tobytes() for p in pairs}) == 10, feed_type
+  disagreeing half, on the highest-entropy half). Two sessions of 5 labels,
+  the first uniform (the trainer's rule) and the second k-center against the
+  first's pairs. Type 3 in a 400-step PEBBLE probe run: both sessions, its
+  budget of 10 spent exactly, 10 different pairs (k-center picks the
+  candidate farthest from the labelled and picked ones, never one twice).
+  Types 4 and 5 run their second session in their own trainer from that
+  run's checkpoint of step 300 (after the first session, before the
+  second), with the same checks."""
+  def config(feed_type):
+    return _probe(pebble, num_train_steps=400, checkpoint_frequency=100,
+                  **{"reward.feed_type": feed_type,
+                     "reward.max_feedback": 10})
+  workdir = str(tmp_path / "3")
+  final = train.train(config(3), workdir)
+  assert final["pbrl/num_sessions"] == 2, final
+  assert final["pbrl/total_feedback"] == 10, final
+  assert final["pbrl/labelled_pairs"] == 10, final
+  prefs = _final_state(config(3), workdir).pbrl.prefs
+  assert int(prefs.count) == 10
+  assert _distinct_pairs(prefs, 10) == 10
+  ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
+  assert ckpt.steps() == [300, 400]
+  for feed_type in (4, 5):
+    trainer = train.Trainer(config(feed_type))
+    ts = ckpt.restore(300, jax.eval_shape(trainer.init_state,
+                                          jax.random.PRNGKey(0)))
+    assert int(ts.pbrl.total_feedback) == 5 and int(ts.pbrl.prefs.count) == 5
+    ts, (metrics,) = trainer.pbrl.before_chunk(ts, 300)
+    assert metrics["pbrl/labelled"] == 5, (feed_type, metrics)
+    assert int(ts.pbrl.total_feedback) == 10, feed_type
+    assert int(ts.pbrl.prefs.count) == 10, feed_type
+    assert _distinct_pairs(ts.pbrl.prefs, 10) == 10, feed_type
 
 
 @pytest.mark.parametrize("module", [surf, rune], ids=["surf", "rune"])
