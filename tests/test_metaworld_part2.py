@@ -1,9 +1,8 @@
 """door-open, sweep-into and hammer on MJX: rollouts, rewards, contacts.
 
-Each task compiles one function (module-scoped): ``NUM_ENVS`` resets from given
-task vectors, vmapped, then a ``lax.scan`` of ``NUM_STEPS`` steps whose actions
-come from the scripted policy, uniform noise or a task-specific probe,
-chosen by a traced ``mode`` so the three rollouts share the compile.
+Each task compiles one program (tests/metaworld_rollouts.py, shared with the
+native replay check of tests/test_metaworld_fidelity.py): the scripted,
+random and probe rollouts are modes of it.
 """
 
 import math
@@ -17,90 +16,16 @@ import mrn_jax.envs as envs
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import door_open, hammer, policies, sweep_into
 
+import metaworld_rollouts
+
 # Module-scoped fixtures: keep this file on one xdist worker.
 pytestmark = pytest.mark.xdist_group("metaworld_part2")
 
-NUM_ENVS = 20
-NUM_STEPS = 160
-SCRIPTED, RANDOM, PROBE = 0, 1, 2
-# hammer probe: scripted policy until this step (handle grasped and lifted
-# off the table), then straight up at 0.5 cm/step for the remaining steps.
-LIFT_START = 60
-
-
-def _hammer_probe(obs, t):
-  lift = jnp.array([0.0, 0.0, 0.5, 0.8])
-  return jnp.where(t < LIFT_START, policies.hammer(obs), lift)
-
-
-def _still(obs, t):
-  del obs, t
-  return jnp.zeros(4)
-
-
-_PROBES = {"door-open": _still, "sweep-into": _still, "hammer": _hammer_probe}
-
-
-class Rollouts:
-  """One compiled vmapped reset + scan for a task."""
-
-  def __init__(self, name):
-    self.name = name
-    self.env = registry.get_spec(name).env_class(registry.task_config(name))
-    policy, probe = policies.POLICIES[name], _PROBES[name]
-    env = self.env
-
-    def run(task_vectors, key, mode):
-      keys = jax.random.split(key, NUM_ENVS + 1)
-      states = jax.vmap(env.reset_to_task)(keys[1:], task_vectors)
-
-      def body(carry, t):
-        state, key = carry
-        key, sub = jax.random.split(key)
-        noise = jax.random.uniform(sub, (NUM_ENVS, 4), minval=-1.0,
-                                   maxval=1.0)
-        scripted = jax.vmap(policy)(state.obs)
-        probed = jax.vmap(probe, in_axes=(0, None))(state.obs, t)
-        action = jnp.where(mode == SCRIPTED, scripted,
-                           jnp.where(mode == RANDOM, noise, probed))
-        state = jax.vmap(env.step)(state, action)
-        return (state, key), (state.obs, state.reward,
-                              state.metrics["success"])
-
-      _, out = jax.lax.scan(body, (states, keys[0]), jnp.arange(NUM_STEPS))
-      return states.obs, out
-
-    self._run = jax.jit(run)
-    self._cache = {}
-
-  def task_vectors(self, seed):
-    keys = jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS)
-    return jax.vmap(self.env.sample_task_vector)(keys)
-
-  def __call__(self, mode, task_vectors=None, seed=0):
-    """Rollout results as numpy; cached for the default random task draw."""
-    cache_key = (mode, seed)
-    if task_vectors is None and cache_key in self._cache:
-      return self._cache[cache_key]
-    vectors = self.task_vectors(seed) if task_vectors is None else task_vectors
-    obs0, (obs, reward, success) = self._run(
-        vectors, jax.random.PRNGKey(seed + 1), mode)
-    result = dict(obs0=np.asarray(obs0), obs=np.asarray(obs),
-                  reward=np.asarray(reward), success=np.asarray(success),
-                  task_vectors=np.asarray(vectors))
-    if task_vectors is None:
-      self._cache[cache_key] = result
-    return result
-
-
-_SHARED = {}
-
-
-def _shared(name):
-  """One :class:`Rollouts` (one compile) per task for the whole module."""
-  if name not in _SHARED:
-    _SHARED[name] = Rollouts(name)
-  return _SHARED[name]
+NUM_ENVS, NUM_STEPS = metaworld_rollouts.NUM_ENVS, metaworld_rollouts.NUM_STEPS
+SCRIPTED, RANDOM, PROBE = (metaworld_rollouts.SCRIPTED,
+                           metaworld_rollouts.RANDOM, metaworld_rollouts.PROBE)
+LIFT_START = metaworld_rollouts.LIFT_START
+_shared = metaworld_rollouts.shared
 
 
 @pytest.fixture(scope="module", params=["door-open", "sweep-into", "hammer"])
