@@ -3,6 +3,7 @@ test's compiled programs stay warm)."""
 
 import contextlib
 import io
+import os
 import sys
 
 
@@ -29,3 +30,9 @@ def run_cli(*args):
   finally:
     sys.argv = argv
   return code, out.getvalue(), err.getvalue()
+
+
+def cache_flag() -> str:
+  """``--compilation_cache=`` the test run's shared XLA cache
+  (tests/conftest.py), for runs in this process or in subprocesses."""
+  return "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", "")

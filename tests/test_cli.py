@@ -30,7 +30,7 @@ def _rows(workdir):
 
 # The probe's run, in this process, with the test run's compilation cache
 # (tests/conftest.py): the two tests below compile the same programs once.
-_CACHE = "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", "")
+_CACHE = cli_runs.cache_flag()
 PROBE_RUN = ["--config", "experiments/configs/sac.py:tiny", _CACHE,
              "--config.task=point_probe",
              "--config.env_overrides.episode_length=50",

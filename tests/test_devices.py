@@ -15,12 +15,13 @@ import pytest
 
 from mrn_jax import hosts
 
+import cli_runs
+
 pytestmark = pytest.mark.xdist_group("devices")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# The test run's compilation cache (tests/conftest.py): the test of a failed
-# process compiles what the test before it did.
-_CACHE = "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", "")
+# The test run's compilation cache: the subprocesses share its programs.
+_CACHE = cli_runs.cache_flag()
 
 
 def _env(**extra):

@@ -147,11 +147,10 @@ def _launch_mrn(workdir, steps):
   and an evaluation every 100, a 600-transition buffer whatever ``steps``:
   sessions at 200, 300, 400, 500 (5 labels each, 20 in all), two bilevel
   steps in each 100-step chunk from 200 to 500."""
-  cache = os.environ.get("MRN_TEST_XLA_CACHE", "")  # tests/conftest.py
   return subprocess.Popen(
       [sys.executable, "-m", "experiments.train", "--config",
        "experiments/configs/mrn.py:probe", "--workdir", workdir,
-       f"--compilation_cache={cache}", "--config.checkpoint_frequency=100",
+       cli_runs.cache_flag(), "--config.checkpoint_frequency=100",
        "--config.eval_frequency=100", "--config.replay_capacity=600",
        f"--config.num_train_steps={steps}"],
       cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -259,7 +258,7 @@ def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
   # _probe()'s config: exit 1 and the trainer's message in one line.
   code, _, err = _cli_main(
       "--config", "experiments/configs/sac.py:tiny", "--workdir", workdir,
-      "--compilation_cache=" + os.environ.get("MRN_TEST_XLA_CACHE", ""),
+      cli_runs.cache_flag(),
       *[f"--config.{k}={v}" for k, v in _PROBE.items()])
   assert code == 1, err[-3000:]
   message = err.strip().splitlines()[-1]
