@@ -1,7 +1,7 @@
-"""One compiled rollout program per Meta-world task of part 2 (door-open,
-sweep-into, hammer), shared by tests/test_metaworld_part2.py and the native
-replay check in tests/test_metaworld_fidelity.py (both in the xdist group
-``metaworld_part2``, so one process compiles each task once).
+"""One compiled rollout program per Meta-world task, shared by
+tests/test_metaworld_base.py, test_metaworld_part1.py, test_metaworld_part2.py
+and the native replay check in tests/test_metaworld_fidelity.py (all in the
+xdist group ``metaworld``, so one process compiles each task once).
 
 The program: ``NUM_ENVS`` resets from given task vectors and reset keys,
 vmapped, then a ``lax.scan`` of ``NUM_STEPS`` steps whose actions come from
@@ -19,7 +19,9 @@ from mrn_jax.envs.metaworld import policies
 NUM_ENVS = 20
 NUM_STEPS = 160
 SCRIPTED, RANDOM, PROBE, OPEN_LOOP = 0, 1, 2, 3
-TASKS = ("door-open", "sweep-into", "hammer")
+TASKS = ("button-press", "drawer-open", "window-open", "door-open",
+         "sweep-into", "hammer")
+XDIST_GROUP = "metaworld"
 # hammer probe: scripted policy until this step (handle grasped and lifted
 # off the table), then straight up at 0.5 cm/step for the remaining steps.
 LIFT_START = 60
@@ -35,7 +37,7 @@ def _still(obs, t):
   return jnp.zeros(4)
 
 
-_PROBES = {"door-open": _still, "sweep-into": _still, "hammer": _hammer_probe}
+_PROBES = {**{task: _still for task in TASKS}, "hammer": _hammer_probe}
 
 
 class Rollouts:
@@ -75,19 +77,24 @@ class Rollouts:
     keys = jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS)
     return jax.vmap(self.env.sample_task_vector)(keys)
 
-  def __call__(self, mode, task_vectors=None, seed=0):
-    """Rollout results as numpy; cached for the default random task draw."""
+  def __call__(self, mode, task_vectors=None, seed=0, open_loop=None):
+    """Rollout results as numpy; cached for the default random task draw.
+
+    ``open_loop`` (NUM_STEPS, NUM_ENVS, 4): the actions of mode OPEN_LOOP.
+    """
     cache_key = (mode, seed)
-    if task_vectors is None and cache_key in self._cache:
+    if task_vectors is None and open_loop is None and cache_key in self._cache:
       return self._cache[cache_key]
     vectors = self.task_vectors(seed) if task_vectors is None else task_vectors
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), NUM_ENVS + 1)
-    obs0, (obs, reward, success) = self._run(
-        vectors, keys[1:], keys[0], mode, jnp.zeros((NUM_STEPS, NUM_ENVS, 4)))
+    given = (jnp.zeros((NUM_STEPS, NUM_ENVS, 4)) if open_loop is None
+             else jnp.asarray(open_loop, jnp.float32))
+    obs0, (obs, reward, success) = self._run(vectors, keys[1:], keys[0],
+                                             mode, given)
     result = dict(obs0=np.asarray(obs0), obs=np.asarray(obs),
                   reward=np.asarray(reward), success=np.asarray(success),
                   task_vectors=np.asarray(vectors))
-    if task_vectors is None:
+    if task_vectors is None and open_loop is None:
       self._cache[cache_key] = result
     return result
 

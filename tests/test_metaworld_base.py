@@ -1,8 +1,8 @@
 """Sawyer base: reward helpers, observation layout, hand control, reset.
 
-The env checks share one compiled rollout (button-press, 20 envs, 150 steps,
-open-loop actions) with tests/test_metaworld_part1.py through
-``policies.task_rollout``'s per-process cache.
+The env checks run button-press's compiled rollout (20 envs, 160 steps,
+here with open-loop actions), which the other Meta-world test files share
+(``tests/metaworld_rollouts.py``).
 """
 
 import jax
@@ -11,13 +11,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mrn_jax.envs.metaworld import base, policies, rewards
+from mrn_jax.envs.metaworld import base, rewards
 from mrn_jax.envs.metaworld.button_press import ButtonPress
 
-# Module-scoped fixtures: keep this file on one xdist worker.
-pytestmark = pytest.mark.xdist_group("metaworld_base")
+import metaworld_rollouts
 
-NUM_ENVS, NUM_STEPS = 20, 150
+# The shared rollout programs: keep the Meta-world files on one xdist worker.
+pytestmark = pytest.mark.xdist_group(metaworld_rollouts.XDIST_GROUP)
+
+NUM_ENVS, NUM_STEPS = metaworld_rollouts.NUM_ENVS, metaworld_rollouts.NUM_STEPS
 
 
 # ----- reward helpers (reward_utils.py), hand-computed values --------------
@@ -71,10 +73,11 @@ def _open_loop_actions():
 
 @pytest.fixture(scope="module")
 def rollout():
-  env, run = policies.task_rollout("button-press")
-  out = run(jax.random.PRNGKey(0), jnp.zeros(NUM_ENVS),
-            jnp.asarray(_open_loop_actions()))
-  return env, jax.tree.map(np.asarray, out)
+  rollouts = metaworld_rollouts.shared("button-press")
+  out = rollouts(metaworld_rollouts.OPEN_LOOP, open_loop=_open_loop_actions())
+  return rollouts.env, {
+      "obs": np.concatenate([out["obs0"][None], out["obs"]]),
+      "reward": out["reward"], "task_vector": out["task_vectors"]}
 
 
 def test_rollout_finite_and_in_bounds(rollout):
@@ -138,7 +141,7 @@ def test_hand_reset_is_settled(rollout):
   """The precomputed hand reset is a fixed point of the MJX dynamics.
 
   Holding the hand reset's action (mocap at HAND_INIT_POS, gripper open) for
-  150 steps leaves the observation where the reset put it, so running more
+  160 steps leaves the observation where the reset put it, so running more
   settling iterations in MJX would not change the reset state.
   """
   _, out = rollout

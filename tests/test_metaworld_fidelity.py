@@ -7,8 +7,8 @@
 native env) and smooth random actions, with the native hand, gripper,
 object positions and rewards. Here the same actions are replayed open-loop
 from the same resets on our tasks, so fidelity is checked without the
-second venv. One compile per task: door-open, sweep-into and hammer replay
-in the programs tests/test_metaworld_part2.py compiles.
+second venv. One compile per task: each replays in the rollout program the
+other Meta-world test files share (``tests/metaworld_rollouts.py``).
 
 Targets: hand within 1 cm of the native one after 10 and 50 steps, objects
 within 2 cm after 50 expert steps, the return of the 60 steps within 10%
@@ -26,9 +26,9 @@ from mrn_jax.envs.metaworld import TASKS, fidelity
 
 import metaworld_rollouts
 
-# door-open, sweep-into and hammer replay in test_metaworld_part2's programs
-# (tests/metaworld_rollouts.py), compiled once in this group's process.
-pytestmark = pytest.mark.xdist_group("metaworld_part2")
+# Each task replays in the shared rollout program (tests/metaworld_rollouts.py),
+# compiled once in this group's process.
+pytestmark = pytest.mark.xdist_group(metaworld_rollouts.XDIST_GROUP)
 
 DATA = os.path.join(os.path.dirname(__file__), "data", "metaworld_native")
 HAND_TARGET = 0.01  # m, after 10 and 50 steps
@@ -61,10 +61,7 @@ KNOWN_GAPS = {
 def replayed(request):
   task = request.param
   recording = dict(np.load(os.path.join(DATA, f"{task}.npz")))
-  if task in metaworld_rollouts.TASKS:
-    replay = metaworld_rollouts.shared(task).replay
-  else:
-    replay = lambda vectors, actions: fidelity.replay(task, vectors, actions)
+  replay = metaworld_rollouts.shared(task).replay
   ours = {kind: replay(recording["task_vectors"],
                        recording[f"{kind}_actions"])
           for kind in fidelity.ACTION_KINDS}

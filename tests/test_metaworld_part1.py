@@ -1,8 +1,9 @@
 """button-press, drawer-open, window-open: registry, rewards, solvability.
 
-Per task, one compiled rollout (20 envs x 150 steps, ``policies.task_rollout``)
-serves the scripted and the random policy; hand-built states are scored with
-``SawyerEnv.evaluate`` after ``mjx.kinematics``.
+Per task, one compiled rollout (``tests/metaworld_rollouts.py``, shared with
+the other Meta-world test files) serves the scripted and the random policy;
+hand-built states are scored with ``SawyerEnv.evaluate`` after
+``mjx.kinematics``.
 """
 
 import jax
@@ -14,12 +15,14 @@ from mujoco import mjx
 
 import mrn_jax.envs as envs
 from mrn_jax.envs import metaworld
-from mrn_jax.envs.metaworld import policies, scene
+from mrn_jax.envs.metaworld import scene
 
-# Module-scoped fixtures: keep this file on one xdist worker.
-pytestmark = pytest.mark.xdist_group("metaworld_part1")
+import metaworld_rollouts
 
-NUM_ENVS, NUM_STEPS = 20, 150
+# The shared rollout programs: keep the Meta-world files on one xdist worker.
+pytestmark = pytest.mark.xdist_group(metaworld_rollouts.XDIST_GROUP)
+
+SCRIPTED_STEPS = 150  # the scripted policy succeeds within these steps
 TASKS = ("button-press", "drawer-open", "window-open")
 
 
@@ -106,18 +109,15 @@ def test_hand_stops_at_flat_objects(task, task_vector, start, face_y):
 
 @pytest.fixture(scope="module", params=TASKS)
 def task_runs(request):
-  _, run = policies.task_rollout(request.param)
-  random_actions = jax.random.uniform(jax.random.PRNGKey(3),
-                                      (NUM_STEPS, NUM_ENVS, 4), minval=-1.0,
-                                      maxval=1.0)
-  scripted = run(jax.random.PRNGKey(1), jnp.ones(NUM_ENVS), random_actions)
-  random = run(jax.random.PRNGKey(2), jnp.zeros(NUM_ENVS), random_actions)
-  return request.param, jax.tree.map(np.asarray, (scripted, random))
+  rollouts = metaworld_rollouts.shared(request.param)
+  return request.param, (rollouts(metaworld_rollouts.SCRIPTED),
+                         rollouts(metaworld_rollouts.RANDOM))
 
 
 def test_scripted_policy_solves_task(task_runs):
   task, (scripted, _) = task_runs
-  success = scripted["success"].max(axis=0)  # success at any step
+  # success at any step of the first SCRIPTED_STEPS
+  success = scripted["success"][:SCRIPTED_STEPS].max(axis=0)
   assert success.mean() >= 0.9, (task, success)
   assert np.all(np.isfinite(scripted["obs"]))
   assert np.all(scripted["reward"] >= 0) and np.all(scripted["reward"] <= 10)

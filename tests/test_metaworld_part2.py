@@ -19,7 +19,7 @@ from mrn_jax.envs.metaworld import door_open, hammer, policies, sweep_into
 import metaworld_rollouts
 
 # Module-scoped fixtures: keep this file on one xdist worker.
-pytestmark = pytest.mark.xdist_group("metaworld_part2")
+pytestmark = pytest.mark.xdist_group(metaworld_rollouts.XDIST_GROUP)
 
 NUM_ENVS, NUM_STEPS = metaworld_rollouts.NUM_ENVS, metaworld_rollouts.NUM_STEPS
 SCRIPTED, RANDOM, PROBE = (metaworld_rollouts.SCRIPTED,
