@@ -40,6 +40,22 @@ def test_init_is_orthogonal_at_1024_and_under_vmap():
         b, nn.initializers.orthogonal(2.0)(k, (48, 20)), atol=1e-4)
 
 
+def test_a_dense_layer_traces_its_init_once_per_shape(monkeypatch):
+  """flax's ``apply`` evaluates each parameter's initializer again, under
+  ``jax.eval_shape``, to check its shape; the QR's loops must be traced once
+  per shape, not once per layer call of every traced program."""
+  panels = []
+  real_panel = orthogonal._panel
+  monkeypatch.setattr(orthogonal, "_panel",
+                      lambda *a: panels.append(1) or real_panel(*a))
+  layer = nn.Dense(13, kernel_init=orthogonal.orthogonal())  # a fresh shape
+  x = jnp.ones((2, 29))
+  params = layer.init(jax.random.key(0), x)
+  for _ in range(3):
+    jax.make_jaxpr(layer.apply)(params, x)
+  assert len(panels) == 1
+
+
 def test_fanout_calls_flags_batched_qr_only():
   batched = jax.jit(jnp.linalg.qr).lower(jnp.ones((2, 256, 256))).as_text()
   single = jax.jit(jnp.linalg.qr).lower(jnp.ones((256, 256))).as_text()
