@@ -16,8 +16,11 @@ import pytest
 from mrn_jax import hosts
 
 import cli_runs
+import test_seeds
 
-pytestmark = pytest.mark.xdist_group("devices")
+# One worker for this file and tests/test_seeds.py: the two-process test
+# runs that file's config, so they share compiled programs.
+pytestmark = pytest.mark.xdist_group(test_seeds.XDIST_GROUP)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # The test run's compilation cache: the subprocesses share its programs.
@@ -57,11 +60,17 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   tests/test_seeds.py, grow through 400 steps to 0.15% in the evaluation
   returns' std); counts (labels, sessions, bilevel steps, updates) exactly,
   and they follow the probe's schedule: sessions of 5 labels at 200 and
-  300, two bilevel steps (N = 50) in each chunk after the first session."""
+  300, two bilevel steps (N = 50) in each chunk after the first session.
+
+  The config is tests/test_seeds.py's (its 600-transition buffer too), and
+  this file runs in that file's xdist group, so the programs of one of
+  them come from the other's compilation cache."""
+  changes = {**test_seeds.PROBE_CHANGES, "num_train_steps": 400,
+             "replay_capacity": test_seeds.PROBE_CHANGES["num_train_steps"]}
   common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
             ":probe", "--config.num_seeds=2", "--config.seed=5",
-            "--config.num_train_steps=400", "--config.eval_frequency=200",
-            "--config.sac.matmul_dtype=float32", _CACHE]
+            "--config.eval_frequency=200", _CACHE,
+            *[f"--config.{k}={v}" for k, v in changes.items()]]
   cli = [sys.executable, os.path.join(ROOT, "experiments", "train.py")]
   port = _free_port()
   procs = [subprocess.Popen(

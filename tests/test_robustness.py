@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import cli_runs
+import test_seeds
 
 from experiments.configs import sac
 from mrn_jax import checkpoint, config as config_lib, logger, train
@@ -143,16 +144,19 @@ def test_killed_terminated_and_corrupted_run_ends_bit_identical(tmp_path):
 
 
 def _launch_mrn(workdir, steps):
-  """``mrn-train`` on MRN's probe config for ``steps`` steps, a checkpoint
-  and an evaluation every 100, a 600-transition buffer whatever ``steps``:
-  sessions at 200, 300, 400, 500 (5 labels each, 20 in all), two bilevel
-  steps in each 100-step chunk from 200 to 500."""
+  """``mrn-train`` on tests/test_seeds.py's MRN probe config (whose programs
+  other tests compile into the test run's cache) for ``steps`` steps, a
+  checkpoint and an evaluation every 100, a 600-transition buffer whatever
+  ``steps``: sessions at 200, 300 and 400 (5, 5 and 2 labels), two bilevel
+  steps in each 100-step chunk from 200 to 400."""
+  changes = {**test_seeds.PROBE_CHANGES, "num_train_steps": steps,
+             "replay_capacity": 600, "checkpoint_frequency": 100,
+             "eval_frequency": 100}
   return subprocess.Popen(
       [sys.executable, "-m", "experiments.train", "--config",
        "experiments/configs/mrn.py:probe", "--workdir", workdir,
-       cli_runs.cache_flag(), "--config.checkpoint_frequency=100",
-       "--config.eval_frequency=100", "--config.replay_capacity=600",
-       f"--config.num_train_steps={steps}"],
+       cli_runs.cache_flag(), *[f"--config.{k}={v}" for k, v in
+                                changes.items()]],
       cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -213,9 +217,9 @@ def test_pbrl_run_killed_and_interrupted_matches_the_uninterrupted_run(
                                     if r.get(k) != r_ref.get(k)})
   # The sessions (logged a row later) and the bilevel steps per chunk.
   assert [r["pbrl/total_feedback"] for r in rows[2:]] == [
-      "0.0", "5.0", "10.0", "15.0"][:len(rows) - 2]
+      "0.0", "5.0", "10.0", "12.0"][:len(rows) - 2]
   assert [r["meta/steps"] for r in rows[2:]] == [
-      "0.0", "2.0", "2.0", "2.0"][:len(rows) - 2]
+      "0.0", "2.0", "2.0", "0.0"][:len(rows) - 2]
 
 
 # -- in-process runs -------------------------------------------------------

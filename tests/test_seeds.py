@@ -12,26 +12,35 @@ import pytest
 from experiments.configs import mrn
 from mrn_jax import seeds, train
 
-pytestmark = pytest.mark.xdist_group("seeds")
+XDIST_GROUP = "seeds"  # tests/test_devices.py runs this file's config
+pytestmark = pytest.mark.xdist_group(XDIST_GROUP)
 
 NUM_SEEDS, CHUNK = 2, 100
 
 
+# What this file's runs change in MRN's probe config. tests/test_devices.py
+# launches the same config through the CLI, so they share compiled programs.
+PROBE_CHANGES = {
+    "num_envs": 2, "update_to_data": 0.5,  # one update per vectorised step
+    "num_train_steps": 6 * CHUNK, "log_frequency": CHUNK, "batch_size": 16,
+    "reward.max_feedback": 12,  # sessions at 200, 300, 400: 5 + 5 + 2 labels
+    "meta.num_meta_steps": 50,
+    # f32 matmuls: with bf16 ('auto' on a CPU with native bf16), a last-bit
+    # difference of an f32 input can round to a different bf16 value (2⁻⁸
+    # relative), and the runs drift apart by ~1e-2 instead of ~1e-6.
+    "sac.matmul_dtype": "float32"}
+
+
 def _config(num_seeds, seed=3):
   c = mrn.get_config("probe")
-  c.num_envs = 2
-  c.update_to_data = 0.5  # one update per vectorised step
-  c.num_train_steps = 6 * CHUNK
-  c.log_frequency = CHUNK
-  c.batch_size = 16
-  c.reward.max_feedback = 12  # sessions at 200, 300, 400: 5 + 5 + 2 labels
-  c.meta.num_meta_steps = 50
+  for field, value in PROBE_CHANGES.items():
+    *sections, name = field.split(".")
+    section = c
+    for part in sections:
+      section = section[part]
+    section[name] = value
   c.seed = seed
   c.num_seeds = num_seeds
-  # f32 matmuls: with bf16 ('auto' on a CPU with native bf16), a last-bit
-  # difference of an f32 input can round to a different bf16 value (2⁻⁸
-  # relative), and the runs drift apart by ~1e-2 instead of ~1e-6.
-  c.sac.matmul_dtype = "float32"
   return c
 
 
