@@ -14,19 +14,30 @@ import jax
 import numpy as np
 
 
-def make_boundary_rollout(env, num_envs: int, num_steps: int):
-  """``rollout(key) -> (first_obs, record)`` as numpy, jitted once."""
+def make_boundary_rollout(env, num_envs: int, num_steps: int,
+                          episode_length: int):
+  """``rollout(key) -> (first_obs, record)`` as numpy, jitted once.
+
+  ``record["fresh_obs"]`` is the fresh reset's observation at the steps
+  where an episode of ``episode_length`` steps ends (zeros elsewhere: a
+  reset at every step would multiply the run time, cheetah_run's reset
+  being 200 physics steps).
+  """
 
   @jax.jit
   def rollout(key):
     state = env.reset(key)
 
-    def step(state, k):
+    def step(state, inputs):
+      k, t = inputs
       action = jax.random.uniform(k, (num_envs, env.action_size), minval=-1,
                                   maxval=1)
       # The key AutoResetWrapper will use if an episode ends in this step.
       _, reset_key = jax.random.split(state.info["reset_rng"])
-      fresh_obs = env.env.reset(reset_key).obs
+      fresh_obs = jax.lax.cond(
+          (t + 1) % episode_length == 0,
+          lambda k: env.env.reset(k).obs,
+          lambda k: jax.numpy.zeros_like(state.obs), reset_key)
       state = env.step(state, action)
       return state, dict(obs=state.obs, reward=state.reward, done=state.done,
                          truncation=state.info["truncation"],
@@ -35,7 +46,7 @@ def make_boundary_rollout(env, num_envs: int, num_steps: int):
                          fresh_obs=fresh_obs)
 
     keys = jax.random.split(jax.random.PRNGKey(1), num_steps)
-    _, record = jax.lax.scan(step, state, keys)
+    _, record = jax.lax.scan(step, state, (keys, jax.numpy.arange(num_steps)))
     return state.obs, record
 
   def run(key):

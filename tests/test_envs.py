@@ -43,7 +43,7 @@ def test_task_resets_and_steps_without_nan(name):
   length = 30
   env = envs.make(name, num_envs=NUM_ENVS, episode_length=length)
   first, record = episode_checks.make_boundary_rollout(
-      env, NUM_ENVS, NUM_STEPS)(jax.random.PRNGKey(0))
+      env, NUM_ENVS, NUM_STEPS, length)(jax.random.PRNGKey(0))
   obs = record["obs"]
   obs_size = env.observation_size
   assert first.shape == (NUM_ENVS, obs_size)
@@ -81,7 +81,7 @@ def test_a_metaworld_task_crosses_episode_boundaries():
   env = envs.make(FAMILY_BOUNDARY["metaworld"], num_envs=NUM_ENVS,
                   episode_length=BOUNDARY_LENGTH)
   _, record = episode_checks.make_boundary_rollout(
-      env, NUM_ENVS, BOUNDARY_STEPS)(jax.random.PRNGKey(0))
+      env, NUM_ENVS, BOUNDARY_STEPS, BOUNDARY_LENGTH)(jax.random.PRNGKey(0))
   episode_checks.assert_episode_boundaries(record, BOUNDARY_LENGTH)
 
 
