@@ -16,6 +16,9 @@ from mrn_jax import train
 from mrn_jax.rl import orthogonal
 from mrn_jax.rl import sac as sac_lib
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("lapack")
+
 
 @pytest.mark.parametrize("shape,column_axis", [
     ((64, 64), -1), ((100, 37), -1), ((37, 100), -1), ((256, 256), -1),

@@ -21,6 +21,9 @@ from mrn_jax.ppo import PPOTrainer, REWARD_FNS, losses, networks
 from mrn_jax.ppo import validate_ppo
 from mrn_jax.ppo.rollout import learned_reward
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("ppo")
+
 
 def _host(tree):
   return jax.tree.map(np.asarray, jax.device_get(tree))

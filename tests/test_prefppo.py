@@ -26,6 +26,9 @@ from mrn_jax import logger, train
 from mrn_jax.ppo import PPOState, PPOTrainer, learner as learner_lib
 from mrn_jax.ppo import prefppo
 
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("prefppo")
+
 UNSUP_END, BUDGET, SESSIONS = 800, 15, (800, 1200, 1600)
 NUM_SEEDS, LAST_STEP = 2, 2400
 
