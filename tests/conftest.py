@@ -13,6 +13,7 @@ import os
 import tempfile
 
 import jax
+import pytest
 
 CACHE_ENV = "MRN_TEST_XLA_CACHE"
 
@@ -25,3 +26,12 @@ def pytest_configure(config):
     os.environ[CACHE_ENV] = cache  # the xdist workers inherit it
   jax.config.update("jax_compilation_cache_dir", cache)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+@pytest.fixture(scope="session")
+def seeds_runs():
+  """tests/test_seeds.py's two MRN probe runs (2 seeds in one program, and
+  the second seed alone), shared with tests/test_devices.py (the same
+  xdist group, so one worker builds them once)."""
+  import test_seeds  # pylint: disable=import-outside-toplevel
+  return test_seeds.make_runs()

@@ -51,26 +51,23 @@ def _rows(workdir):
     return {(int(r["step"]), int(r["seed"])): r for r in csv.DictReader(f)}
 
 
-def test_two_processes_train_their_seeds_like_one_process(tmp_path):
+def test_two_processes_train_their_seeds_like_one_process(seeds_runs,
+                                                          tmp_path):
   """``mrn-train --coordinator`` in two local processes (jax.distributed,
-  gloo on CPU): each trains one of the 2 seeds of MRN's probe config in its
-  own run directory, and every logged value of each seed is the
-  one-process run's within 1% (the processes run single-seed programs, the
-  one process a vmapped pair: their last-bit differences, see
-  tests/test_seeds.py, grow through 400 steps to 0.15% in the evaluation
-  returns' std); counts (labels, sessions, bilevel steps, updates) exactly,
-  and they follow the probe's schedule: sessions of 5 labels at 200 and
-  300, two bilevel steps (N = 50) in each chunk after the first session.
-
-  The config is tests/test_seeds.py's (its 600-transition buffer too), and
-  this file runs in that file's xdist group, so the programs of one of
-  them come from the other's compilation cache."""
-  changes = {**test_seeds.PROBE_CHANGES, "num_train_steps": 400,
-             "replay_capacity": test_seeds.PROBE_CHANGES["num_train_steps"]}
+  gloo on CPU): each trains one of the 2 seeds of tests/test_seeds.py's
+  MRN probe config in its own run directory, and every value that the
+  one-process run of both seeds (that file's runs, in this process) gives
+  is the same seed's logged value within 1% (the processes run
+  single-seed programs, the one process a vmapped pair: their last-bit
+  differences, see tests/test_seeds.py, grow through 600 steps to about
+  0.15% in the evaluation returns' std); counts (labels, sessions, bilevel
+  steps, updates) exactly, and they follow the config's schedule: sessions
+  of 5, 5 and 2 labels at 200, 300 and 400, two bilevel steps (N = 50) in
+  each chunk after a session while labels remain."""
+  _, (_, together), _ = seeds_runs
   common = ["--config", os.path.join(ROOT, "experiments/configs/mrn.py") +
-            ":probe", "--config.num_seeds=2", "--config.seed=5",
-            "--config.eval_frequency=200", _CACHE,
-            *[f"--config.{k}={v}" for k, v in changes.items()]]
+            ":probe", "--config.num_seeds=2", "--config.seed=3", _CACHE,
+            *[f"--config.{k}={v}" for k, v in test_seeds.PROBE_CHANGES.items()]]
   cli = [sys.executable, os.path.join(ROOT, "experiments", "train.py")]
   port = _free_port()
   procs = [subprocess.Popen(
@@ -82,36 +79,37 @@ def test_two_processes_train_their_seeds_like_one_process(tmp_path):
   outputs = [p.communicate(timeout=600)[0] for p in procs]
   for p, output in zip(procs, outputs):
     assert p.returncode == 0, output[-3000:]
-  assert "process 1 of 2: seeds 6-6" in outputs[1]
+  assert "process 1 of 2: seeds 4-4" in outputs[1]
   assert "all 2 processes are done" in outputs[0]
-  single = subprocess.run(cli + common + ["--workdir", str(tmp_path / "one")],
-                          cwd=ROOT, env=_env(), capture_output=True,
-                          text=True, timeout=600)
-  assert single.returncode == 0, single.stdout[-2000:] + single.stderr[-2000:]
-  together = _rows(tmp_path / "one")
   apart = {**_rows(tmp_path / "multi" / "process_0"),
            **_rows(tmp_path / "multi" / "process_1")}
-  assert sorted(apart) == sorted(together)
-  assert {seed for _, seed in apart} == {5, 6}
-  for run in (apart, together):  # MRN's schedule, exactly, in both
-    for seed in (5, 6):
-      rows = [run[(step, seed)] for step in (100, 200, 300, 400)]
-      assert [float(r["pbrl/total_feedback"]) for r in rows] == [
-          0, 0, 5, 10], seed
-      assert [float(r["pbrl/num_sessions"]) for r in rows] == [0, 0, 1, 2]
-      assert [float(r["meta/steps"]) for r in rows] == [0, 0, 2, 2], seed
+  steps = [test_seeds.CHUNK * (i + 1) for i in range(len(together) - 1)]
+  assert sorted(apart) == sorted((step, seed) for step in [0] + steps
+                                 for seed in (3, 4))
+  for seed in (3, 4):  # MRN's schedule, exactly
+    rows = [apart[(step, seed)] for step in steps]
+    assert [float(r["pbrl/total_feedback"]) for r in rows] == [
+        0, 0, 5, 10, 12, 12], seed
+    assert [float(r["pbrl/num_sessions"]) for r in rows] == [
+        0, 0, 1, 2, 3, 3], seed
+    assert [float(r["meta/steps"]) for r in rows] == [0, 0, 2, 2, 0, 0], seed
   compared = 0
-  for key, row in together.items():
-    for name, value in row.items():
-      if name in ("step", "seed", "training/steps_per_s") or value == "":
-        continue
-      if name in ("pbrl/total_feedback", "pbrl/labelled_pairs",
-                  "pbrl/num_sessions", "pbrl/labelled", "meta/steps",
-                  "training/updates_fraction"):
-        assert float(apart[key][name]) == float(value), (key, name)
-      np.testing.assert_allclose(float(apart[key][name]), float(value),
-                                 rtol=1e-2, atol=1e-3, err_msg=f"{key} {name}")
-      compared += 1
+  for i, step in enumerate(steps):
+    for j, seed in enumerate((3, 4)):
+      want = dict(together[i][j])
+      if step == steps[-1]:
+        want.update(together[-1][j])  # the final evaluation
+      row = apart[(step, seed)]
+      for name, value in want.items():
+        where = f"step {step}, seed {seed}: {name}"
+        assert row.get(name, "") != "", where
+        if name in ("pbrl/total_feedback", "pbrl/labelled_pairs",
+                    "pbrl/num_sessions", "pbrl/labelled", "meta/steps",
+                    "training/updates_fraction"):
+          assert float(row[name]) == value, where
+        np.testing.assert_allclose(float(row[name]), value, rtol=1e-2,
+                                   atol=1e-3, err_msg=where)
+        compared += 1
   assert compared >= 80
 
 

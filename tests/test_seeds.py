@@ -56,7 +56,16 @@ def _drive(trainer, ts):
 
 
 @pytest.fixture(scope="module")
-def runs():
+def runs(seeds_runs):
+  """tests/conftest.py's ``seeds_runs``: :func:`make_runs`, once per worker."""
+  return seeds_runs
+
+
+def make_runs():
+  """``(seeded trainer, (state, rows), (state, rows))``: the 2-seed run in
+  one program and the second seed's separate run, each driven by
+  :func:`_drive` (``rows``: one list of per-seed dicts per chunk, then the
+  final evaluation's)."""
   seeded = train.Trainer(_config(NUM_SEEDS))
   together = _drive(seeded, seeded.init_run_state())
   # The separate run of the second seed (a config with seed 4): the first
