@@ -33,12 +33,7 @@ PROBE_CHANGES = {
 
 def _config(num_seeds, seed=3):
   c = mrn.get_config("probe")
-  for field, value in PROBE_CHANGES.items():
-    *sections, name = field.split(".")
-    section = c
-    for part in sections:
-      section = section[part]
-    section[name] = value
+  c.update_from_flattened_dict(PROBE_CHANGES)
   c.seed = seed
   c.num_seeds = num_seeds
   return c
@@ -55,12 +50,6 @@ def _drive(trainer, ts):
   return ts, rows + [trainer.run_eval(ts, trainer.config.num_train_steps)]
 
 
-@pytest.fixture(scope="module")
-def runs(seeds_runs):
-  """tests/conftest.py's ``seeds_runs``: :func:`make_runs`, once per worker."""
-  return seeds_runs
-
-
 def make_runs():
   """``(seeded trainer, (state, rows), (state, rows))``: the 2-seed run in
   one program and the second seed's separate run, each driven by
@@ -74,8 +63,8 @@ def make_runs():
   return seeded, together, _drive(single, single.init_run_state())
 
 
-def test_seeded_run_keeps_a_seed_axis_and_shares_the_step(runs):
-  seeded, (ts, _), _ = runs
+def test_seeded_run_keeps_a_seed_axis_and_shares_the_step(seeds_runs):
+  seeded, (ts, _), _ = seeds_runs
   assert seeded.seeds == [3, 4]
   assert ts.env_steps.shape == ()
   assert int(ts.env_steps) == 6 * CHUNK
@@ -83,13 +72,13 @@ def test_seeded_run_keeps_a_seed_axis_and_shares_the_step(runs):
   assert ts.pbrl.total_feedback.tolist() == [12, 12]
 
 
-def test_each_seed_equals_its_separate_run(runs):
+def test_each_seed_equals_its_separate_run(seeds_runs):
   """Within float tolerance, not bit for bit: under vmap XLA compiles each
   seed's matmuls and reductions as batched kernels, which round differently
   in the last bit (stored observations differ by ~5e-7 after 600 steps,
   metrics by up to ~6e-5). Every discrete decision (queries, labels,
   phases, bilevel steps) comes out the same."""
-  _, (ts, rows), (ts_alone, rows_alone) = runs
+  _, (ts, rows), (ts_alone, rows_alone) = seeds_runs
   mine = seeds.unstack(ts, 1)
   np.testing.assert_array_equal(mine.pbrl.prefs.label,
                                 ts_alone.pbrl.prefs.label)
@@ -108,8 +97,9 @@ def test_each_seed_equals_its_separate_run(runs):
   assert not np.array_equal(other.pbrl.prefs.obs0, mine.pbrl.prefs.obs0)
 
 
-def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(runs):
-  seeded, (ts, _), _ = runs
+def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(
+    seeds_runs):
+  seeded, (ts, _), _ = seeds_runs
   spent = jnp.array([2, 12])  # seed 3 has 10 labels left, seed 4 none
   ts = jax.tree.map(jnp.copy, ts)  # the calls below donate their input
   ts = ts.replace(env_steps=jnp.asarray(2 * CHUNK, ts.env_steps.dtype),
@@ -153,7 +143,8 @@ def _close(a, b, what):
                              err_msg=what)
 
 
-def test_seed_and_env_axes_over_two_devices_match_one_device(runs, tmp_path):
+def test_seed_and_env_axes_over_two_devices_match_one_device(seeds_runs,
+                                                           tmp_path):
   """The same two runs in a process with 2 host devices: the 2 seeds split
   over them, and the single seed's 2 envs split over them (its SAC, buffer
   and reward model replicated). Every leaf of the final states and every
@@ -171,7 +162,7 @@ def test_seed_and_env_axes_over_two_devices_match_one_device(runs, tmp_path):
   subprocess.run([sys.executable, os.path.join(root, "tests",
                                                "device_checks.py"),
                   str(tmp_path)], check=True, cwd=root, env=env, timeout=900)
-  _, together, single = runs
+  _, together, single = seeds_runs
   for name, (ts, rows) in {"seeds": together, "envs": single}.items():
     info = json.loads((tmp_path / f"{name}.json").read_text())
     assert info["devices"] == 2

@@ -16,12 +16,7 @@ from mrn_jax.rl.sac import Transition
 
 def _probe(module, **changes):
   c = module.get_config("probe")
-  for k, v in changes.items():
-    section = c
-    *parents, leaf = k.split(".")
-    for p in parents:
-      section = section[p]
-    section[leaf] = v
+  c.update_from_flattened_dict(changes)
   return c
 
 

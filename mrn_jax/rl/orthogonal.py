@@ -81,14 +81,8 @@ def _panel(panel, j0: jax.Array, num_cols: int):
   return v, t, beta
 
 
-@functools.partial(jax.jit, static_argnames="block_size")
 def householder_q(a: jax.Array, block_size: int = 64) -> jax.Array:
   """Q of the thin QR ``a = Q R`` with ``diag(R) > 0``, without LAPACK.
-
-  Jitted, so it is traced once per shape: flax's ``Module.apply`` evaluates
-  every parameter's initializer again (under ``jax.eval_shape``, to check the
-  parameter's shape), and without the jit's trace cache each dense layer of
-  every traced program would trace this QR's loops again.
 
   Args:
     a: ``(M, K)`` matrix with ``M >= K``, floating point.
@@ -163,8 +157,11 @@ def orthogonal(scale: float = 1.0, column_axis: int = -1,
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
 def _orthogonal(key, shape, dtype, scale, column_axis):
-  """The initializer's draw, jitted so it is traced once per shape (see
-  :func:`householder_q`)."""
+  """The initializer's draw. Jitted, so it is traced once per shape: flax's
+  ``Module.apply`` evaluates every parameter's initializer again (under
+  ``jax.eval_shape``, to check the parameter's shape), and without the jit's
+  trace cache each dense layer of every traced program would trace the QR's
+  loops again."""
   n_cols = shape[column_axis]
   n_rows = math.prod(shape) // n_cols
   z = jax.random.normal(key, (max(n_rows, n_cols), min(n_rows, n_cols)),

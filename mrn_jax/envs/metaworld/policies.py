@@ -7,7 +7,6 @@ exist to show each task is solvable in this re-creation; they are written for
 our geometry (hand frame, gripper-base box) and are not Meta-world's experts.
 """
 
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -95,17 +94,6 @@ def make_rollout(env, policy):
             "success": success, "task_vector": state.info["task_vector"]}
 
   return jax.jit(run)
-
-
-@functools.lru_cache(maxsize=None)
-def task_rollout(task: str):
-  """``(env, make_rollout(env, POLICIES[task]))`` for a task's default config.
-
-  Cached per process, so tests and scripts that share a task compile once.
-  """
-  from mrn_jax.envs import metaworld  # pylint: disable=import-outside-toplevel
-  env = metaworld.TASKS[task](metaworld.base.default_config())
-  return env, make_rollout(env, POLICIES[task])
 
 
 # --- door-open, sweep-into, hammer (metaworld part 2) ----------------------
