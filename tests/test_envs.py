@@ -92,6 +92,31 @@ def test_unknown_task_and_override_fail_with_valid_names():
     envs.make("cheetah_run", num_envs=2, bogus=1)
 
 
+def test_batched_reset_and_step_are_traced_once_per_shape():
+  """A program holds the batched reset at several call sites (the first
+  reset, the auto-reset inside each step): one trace per shape, not one per
+  call site (MJX's reset and step are most of a task's trace and compile
+  time)."""
+  env = envs.make("point_probe", num_envs=2, episode_length=3)
+  episode = env.env.env  # AutoReset(Vmap(Episode(task)))
+  traced = {"reset": 0, "step": 0}
+  for name in traced:
+    def counted(*args, _name=name, _real=getattr(episode, name)):
+      traced[_name] += 1
+      return _real(*args)
+    setattr(episode, name, counted)  # read when VmapWrapper traces
+
+  def program(key):
+    state = env.reset(key)
+    action = jnp.zeros((2, env.action_size))
+    state = env.step(env.step(state, action), action)
+    return env.reset(key).obs + state.obs
+
+  jax.jit(program).lower(jax.random.PRNGKey(0))
+  # 2 resets and 2 steps, each step auto-resetting: 4 + 2 call sites.
+  assert traced == {"reset": 1, "step": 1}
+
+
 def test_truncation_and_auto_reset():
   # The wrappers are the same for every task; the pure-JAX probe compiles in
   # seconds (the generic test above checks the time limit on the MJX tasks).

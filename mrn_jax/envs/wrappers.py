@@ -65,6 +65,11 @@ class VmapWrapper(playground_wrapper.Wrapper):
   CPU the registry uses this to keep MJX's batched Cholesky below the batch
   that jaxlib 0.10.2 fans out into XLA's thread pool (see
   :mod:`mrn_jax.lapack_check`), where concurrent calls can deadlock.
+
+  The batched reset and step are each one ``jax.jit``: a program calls them
+  at several sites (the first reset, the auto-reset inside every step), and
+  MJX's physics is most of a task's trace and compile time. Under ``jit`` each is traced once per shape and lowered as
+  one function that every site calls, not inlined once per site.
   """
 
   def __init__(self, env, num_envs: int, group_size: int | None = None):
@@ -74,12 +79,14 @@ class VmapWrapper(playground_wrapper.Wrapper):
     if self.group_size < 1 or num_envs % self.group_size:
       raise ValueError(f"group_size {group_size} must divide num_envs "
                        f"{num_envs}")
+    self._reset = jax.jit(lambda keys: self._map(self.env.reset, keys))
+    self._step = jax.jit(lambda s, a: self._map(self.env.step, s, a))
 
   def reset(self, rng):
-    return self._map(self.env.reset, jax.random.split(rng, self.num_envs))
+    return self._reset(jax.random.split(rng, self.num_envs))
 
   def step(self, state, action):
-    return self._map(self.env.step, state, action)
+    return self._step(state, action)
 
   def _map(self, fn, *args):
     if self.group_size == self.num_envs:
