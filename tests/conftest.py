@@ -10,22 +10,33 @@ bit-identity tests still compare runs bit for bit).
 """
 
 import os
+import shutil
 import tempfile
 
 import jax
 import pytest
 
 CACHE_ENV = "MRN_TEST_XLA_CACHE"
+CACHE_PREFIX = "mrn_jax_test_xla_cache_"
+_made_here = []  # the cache this process made, removed when the run ends
 
 
 def pytest_configure(config):
   del config
   cache = os.environ.get(CACHE_ENV)
   if not cache:  # the controller (or a run without xdist): a fresh cache
-    cache = tempfile.mkdtemp(prefix="mrn_jax_test_xla_cache_")
+    cache = tempfile.mkdtemp(prefix=CACHE_PREFIX)
     os.environ[CACHE_ENV] = cache  # the xdist workers inherit it
+    _made_here.append(cache)
   jax.config.update("jax_compilation_cache_dir", cache)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def pytest_unconfigure(config):
+  del config
+  while _made_here:  # tens of MB of executables per run
+    shutil.rmtree(_made_here.pop(), ignore_errors=True)
+    os.environ.pop(CACHE_ENV, None)
 
 
 @pytest.fixture(scope="session")
