@@ -13,6 +13,9 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
       Env steps/s: ours (``mrn_jax.envs.metaworld.benchmark``, 4 and 64
       envs, jitted scan of random actions) and native (one core, process
       CPU time), measured one after the other; run it on an idle machine.
+  python benchmarks/metaworld_reference/compare.py settle [--tasks ...]
+      The hand after the reset, under zero hand actions: the tcp's offset
+      from the mocap (mm) at steps 0 to 40 on each side.
   python benchmarks/metaworld_reference/compare.py transfer --task T --workdir RUN
       (c) the deterministic SAC policy of a run's last checkpoint on 50
       matched resets, goal hidden, on ours and on native.
@@ -211,6 +214,44 @@ def print_speed(rows):
           " | ".join(cells) + " |")
 
 
+# ----- the hand after the reset ---------------------------------------------
+SETTLE_STEPS = (0, 5, 10, 20, 40)
+
+
+def settle_table(tasks, venv):
+  import jax  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  from mrn_jax.envs import registry  # pylint: disable=import-outside-toplevel
+  rows = []
+  for task in tasks:
+    with tempfile.TemporaryDirectory() as tmp:
+      path = os.path.join(tmp, "settle.npz")
+      run_native(venv, "settle", task, path, "--steps", str(SETTLE_STEPS[-1]))
+      native = np.load(path)["offsets"]
+    env = registry.get_spec(task).env_class(registry.task_config(task))
+    key = jax.random.PRNGKey(0)
+    state = jax.jit(env.reset_to_task)(key, env.sample_task_vector(key))
+    step, still = jax.jit(env.step), jnp.array([0.0, 0.0, 0.0, -1.0])
+    ours = [np.asarray(state.obs[:3] - state.data.mocap_pos[0])]
+    for _ in range(SETTLE_STEPS[-1]):
+      state = step(state, still)
+      ours.append(np.asarray(state.obs[:3] - state.data.mocap_pos[0]))
+    rows.append({"task": task, "native_mm": (native * 1000).tolist(),
+                 "ours_mm": (np.asarray(ours) * 1000).tolist()})
+  return rows
+
+
+def print_settle(rows):
+  print("| task | side | " + " | ".join(f"step {t} (x, y, z mm)"
+                                        for t in SETTLE_STEPS) + " |")
+  print("|" + "---|" * (2 + len(SETTLE_STEPS)))
+  for r in rows:
+    for side in ("native", "ours"):
+      cells = [", ".join(f"{v:.1f}" for v in r[f"{side}_mm"][t])
+               for t in SETTLE_STEPS]
+      print(f"| {r['task']} | {side} | " + " | ".join(cells) + " |")
+
+
 # ----- (c) transfer of a learned policy -------------------------------------
 def transfer_table(task, workdirs, venv, resets, seed, seed_index=0,
                    step=None):
@@ -251,7 +292,8 @@ def print_transfer(rows):
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("command",
-                      choices=("replay", "experts", "speed", "transfer"))
+                      choices=("replay", "experts", "speed", "settle",
+                               "transfer"))
   parser.add_argument("--tasks", nargs="+", default=list(TASKS))
   parser.add_argument("--task", help="transfer: the task of the runs")
   parser.add_argument("--workdir", nargs="+", default=[],
@@ -280,6 +322,9 @@ def main(argv=None):
   elif args.command == "speed":
     rows = speed_table(args.tasks, args.venv)
     print_speed(rows)
+  elif args.command == "settle":
+    rows = settle_table(args.tasks, args.venv)
+    print_settle(rows)
   else:
     if args.task not in TASKS or not args.workdir:
       parser.error("transfer needs --task (one of the six) and --workdir")

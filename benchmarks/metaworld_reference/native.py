@@ -22,6 +22,9 @@ Commands:
   speed TASK [--steps N]
       Env steps/s of the native task with uniform random actions, process
       CPU time, resets excluded (one core).
+  settle TASK OUT.npz [--steps N]
+      After the reset, N steps of zero hand actions (gripper open): the tcp's
+      offset from the mocap at steps 0..N, (N + 1, 3), in metres.
   transfer TASK POLICY.npz OUT.npz --vectors V.npy
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
       given task vectors, goal hidden (the paper's setting): return and
@@ -158,6 +161,17 @@ def transfer(task, policy_path, out, vectors):
                       success=np.array([r[3].max() for r in runs]))
 
 
+def settle(task, out, steps):
+  env = make_env(task)
+  vector = draw_vectors(env, task, 1, np.random.default_rng(0))[0]
+  obs = reset_to(env, vector)
+  offsets = [obs[:3] - env.data.mocap_pos[0]]
+  for _ in range(steps):
+    obs, *_ = env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    offsets.append(obs[:3] - env.data.mocap_pos[0])
+  np.savez_compressed(out, offsets=np.asarray(offsets))
+
+
 def speed(task, steps):
   import time  # pylint: disable=import-outside-toplevel
   env = make_env(task)
@@ -194,6 +208,10 @@ def main(argv=None):
   p = sub.add_parser("speed")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("--steps", type=int, default=5000)
+  p = sub.add_parser("settle")
+  p.add_argument("task", choices=sorted(EXPERTS))
+  p.add_argument("out")
+  p.add_argument("--steps", type=int, default=60)
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -208,6 +226,8 @@ def main(argv=None):
     serve(args.task)
   elif args.command == "speed":
     speed(args.task, args.steps)
+  elif args.command == "settle":
+    settle(args.task, args.out, args.steps)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors))
 
