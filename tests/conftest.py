@@ -34,7 +34,7 @@ def pytest_configure(config):
 
 def pytest_unconfigure(config):
   del config
-  while _made_here:  # tens of MB of executables per run
+  if _made_here:  # tens of MB of executables per run
     shutil.rmtree(_made_here.pop(), ignore_errors=True)
     os.environ.pop(CACHE_ENV, None)
 

@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import conftest
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
@@ -24,7 +26,7 @@ def test_every_file_with_module_fixtures_stays_on_one_worker():
 def test_the_run_removes_its_compilation_cache(tmp_path):
   """The run's persistent XLA cache (conftest.py) is a temporary directory
   of tens of MB; the process that made it removes it when the run ends."""
-  env = {k: v for k, v in os.environ.items() if k != "MRN_TEST_XLA_CACHE"}
+  env = {k: v for k, v in os.environ.items() if k != conftest.CACHE_ENV}
   env["TMPDIR"] = str(tmp_path)
   out = subprocess.run(
       [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
@@ -34,4 +36,4 @@ def test_the_run_removes_its_compilation_cache(tmp_path):
       timeout=300)
   assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
   assert "1 passed" in out.stdout, out.stdout[-2000:]
-  assert not glob.glob(str(tmp_path / "mrn_jax_test_xla_cache_*"))
+  assert not glob.glob(str(tmp_path / f"{conftest.CACHE_PREFIX}*"))

@@ -221,21 +221,20 @@ SETTLE_STEPS = (0, 5, 10, 20, 40)
 def settle_table(tasks, venv):
   import jax  # pylint: disable=import-outside-toplevel
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
-  from mrn_jax.envs import registry  # pylint: disable=import-outside-toplevel
   rows = []
   for task in tasks:
     with tempfile.TemporaryDirectory() as tmp:
       path = os.path.join(tmp, "settle.npz")
       run_native(venv, "settle", task, path, "--steps", str(SETTLE_STEPS[-1]))
       native = np.load(path)["offsets"]
-    env = registry.get_spec(task).env_class(registry.task_config(task))
-    key = jax.random.PRNGKey(0)
-    state = jax.jit(env.reset_to_task)(key, env.sample_task_vector(key))
-    step, still = jax.jit(env.step), jnp.array([0.0, 0.0, 0.0, -1.0])
-    ours = [np.asarray(state.obs[:3] - state.data.mocap_pos[0])]
+    _, reset, step = _our_env(task, True)  # a batch of one reset
+    state = reset(jax.random.split(jax.random.PRNGKey(0), 1),
+                  jnp.asarray(matched_vectors(task, 1, 0), jnp.float32))
+    still = jnp.array([[0.0, 0.0, 0.0, -1.0]])
+    ours = [np.asarray(state.obs[0, :3] - state.data.mocap_pos[0, 0])]
     for _ in range(SETTLE_STEPS[-1]):
       state = step(state, still)
-      ours.append(np.asarray(state.obs[:3] - state.data.mocap_pos[0]))
+      ours.append(np.asarray(state.obs[0, :3] - state.data.mocap_pos[0, 0]))
     rows.append({"task": task, "native_mm": (native * 1000).tolist(),
                  "ours_mm": (np.asarray(ours) * 1000).tolist()})
   return rows

@@ -68,8 +68,9 @@ class VmapWrapper(playground_wrapper.Wrapper):
 
   The batched reset and step are each one ``jax.jit``: a program calls them
   at several sites (the first reset, the auto-reset inside every step), and
-  MJX's physics is most of a task's trace and compile time. Under ``jit`` each is traced once per shape and lowered as
-  one function that every site calls, not inlined once per site.
+  MJX's physics is most of a task's trace and compile time. Under ``jit``
+  each is traced once per shape and lowered as one function that every site
+  calls, not inlined once per site.
   """
 
   def __init__(self, env, num_envs: int, group_size: int | None = None):

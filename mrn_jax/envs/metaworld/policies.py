@@ -7,7 +7,6 @@ exist to show each task is solvable in this re-creation; they are written for
 our geometry (hand frame, gripper-base box) and are not Meta-world's experts.
 """
 
-
 import jax
 import jax.numpy as jnp
 
