@@ -16,6 +16,10 @@ Suites (:data:`SUITES`):
   ``walker_methods``): SURF (its CPU-size session, ``tasks.CPU_SURF``), RUNE
   and PrefPPO with 3 seeds and 100 labels beside the SAC, PEBBLE and MRN
   walker cells.
+* ``side_by_side``: our half of the comparison with the official scripts
+  (``benchmarks/official_learning``): walker_walk and button-press ×
+  PEBBLE, MRN and SAC, 5 seeds, at the CPU size with 1 env, one update per
+  env step and 10 evaluation episodes (:data:`SIDE_BY_SIDE`).
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
@@ -164,6 +168,28 @@ def cpu_cells() -> list[Cell]:
   return cells
 
 
+# The side-by-side protocol with the official scripts
+# (benchmarks/official_learning): 1 env, one SAC update per env step, 10
+# evaluation episodes every 10k steps; the rest is the CPU size.
+SIDE_BY_SIDE = (("num_envs", 1), ("update_to_data", 1.0),
+                ("num_eval_episodes", 10))
+
+
+def side_by_side_cells() -> list[Cell]:
+  """Our half of the comparison with the official code, 5 seeds each, in
+  the order a cut budget keeps: walker_walk PEBBLE and MRN, button-press
+  PEBBLE and MRN, then SAC (true reward, 1000 seed steps as the official
+  script's) on both tasks."""
+  cells = [Cell("side_by_side", algo, task, f"{task}_cpu", 5,
+                overrides=SIDE_BY_SIDE)
+           for task in ("walker_walk", "button-press")
+           for algo in ("pebble", "mrn")]
+  cells += [Cell("side_by_side", "sac", task, f"{task}_cpu", 5,
+                 overrides=SIDE_BY_SIDE + (("num_seed_steps", 1000),))
+            for task in ("walker_walk", "button-press")]
+  return cells
+
+
 def smoke_cells() -> list[Cell]:
   short = (("num_train_steps", 400), ("eval_frequency", 200),
            ("checkpoint_frequency", 200))
@@ -171,7 +197,8 @@ def smoke_cells() -> list[Cell]:
           for algo in ("sac", "mrn")]
 
 
-SUITES = {"paper": paper_cells, "cpu": cpu_cells, "smoke": smoke_cells}
+SUITES = {"paper": paper_cells, "cpu": cpu_cells,
+          "side_by_side": side_by_side_cells, "smoke": smoke_cells}
 
 
 def status(cell: Cell, workdir: str) -> str:

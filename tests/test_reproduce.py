@@ -51,6 +51,40 @@ def test_every_cell_of_every_suite_has_a_valid_config():
   assert cpu["pebble/button-press"].num_train_steps == 100_000
 
 
+def test_side_by_side_cells_follow_the_official_harness_protocol():
+  """Our half of the comparison uses the official harness's protocol and
+  per-task values, cell for cell (benchmarks/official_learning/harness.py)."""
+  import importlib.util
+  path = os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks",
+                      "official_learning", "harness.py")
+  spec = importlib.util.spec_from_file_location("official_harness", path)
+  harness = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(harness)
+  p = harness.PROTOCOL
+  cells = reproduce.side_by_side_cells()
+  assert [c.name for c in cells[:2]] == ["pebble/walker_walk", "mrn/walker_walk"]
+  assert {c.name for c in cells} == {f"{a}/{t}" for a in ("sac", "pebble", "mrn")
+                                     for t in ("walker_walk", "button-press")}
+  for cell in cells:
+    c = cell.config()
+    t = harness.TASKS[harness.ALIASES.get(cell.task, cell.task)]
+    assert (c.num_envs, c.update_to_data, c.num_seeds) == (1, 1.0, 5), cell.name
+    assert (c.num_train_steps, c.num_seed_steps, c.eval_frequency,
+            c.num_eval_episodes) == (p["steps"], p["num_seed_steps"],
+                                     p["eval_frequency"],
+                                     p["num_eval_episodes"]), cell.name
+    assert (c.sac.hidden_dim, c.sac.hidden_depth, c.batch_size) == (
+        p["hidden_dim"], p["hidden_depth"], p["batch_size"]), cell.name
+    assert c.sac.actor_lr == c.sac.critic_lr == t["lr"], cell.name
+    if cell.algo != "sac":
+      assert (c.unsup.num_unsup_steps, c.reward.num_interact,
+              c.reward.reward_batch, c.reward.max_feedback,
+              c.reward.reward_update) == (
+                  p["num_unsup_steps"], p["num_interact"], p["reward_batch"],
+                  p["max_feedback"], t["reward_update"]), cell.name
+      assert c.meta.num_meta_steps == t["num_meta_steps"], cell.name
+
+
 def test_cpu_methods_comparison_is_like_for_like():
   """walker_walk with 100 labels, 3 seeds, 100k steps for every method; the
   figure also shows the PEBBLE and MRN cells; each spends its budget."""
