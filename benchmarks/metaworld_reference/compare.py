@@ -19,6 +19,10 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
   python benchmarks/metaworld_reference/compare.py transfer --task T --workdir RUN
       (c) the deterministic SAC policy of a run's last checkpoint on 50
       matched resets, goal hidden, on ours and on native.
+  python benchmarks/metaworld_reference/compare.py sensitivity --task T --workdir RUN
+      The same policy on small changes of each side (native: a longer hand
+      reset, the weld's time constant 10% off; ours: the connect's 10% off):
+      success, and the share of resets with the same outcome as native.
 
 Each command prints a markdown table and writes it as JSON (``--out``).
 """
@@ -98,13 +102,16 @@ def print_replay(rows):
 
 # ----- (b) closed-loop experts ---------------------------------------------
 @functools.lru_cache(maxsize=None)
-def _our_env(task, goal_observable):
+def _our_env(task, goal_observable, overrides=()):
   """Our task and its jitted batched reset and step, built once per process
-  (the transfer table evaluates several seeds of a run on one task)."""
+  (the transfer table evaluates several seeds of a run on one task);
+  ``overrides``: ((field, value), ...) of the task's config."""
   import jax  # pylint: disable=import-outside-toplevel
   from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
   config = base.default_config()
   config.goal_observable = goal_observable
+  for field, value in overrides:
+    config[field] = value
   env = ENVS[task](config)
   return env, jax.jit(jax.vmap(env.reset_to_task)), jax.jit(jax.vmap(env.step))
 
@@ -117,11 +124,12 @@ def matched_vectors(task, count, seed):
   return np.asarray(jax.vmap(env.sample_task_vector)(keys), np.float64)
 
 
-def our_closed_loop(task, vectors, act, goal_observable, steps=EPISODE):
+def our_closed_loop(task, vectors, act, goal_observable, steps=EPISODE,
+                    overrides=()):
   """Return and success of ``act(obs batch) -> actions`` on our task."""
   import jax  # pylint: disable=import-outside-toplevel
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
-  _, reset, step = _our_env(task, goal_observable)
+  _, reset, step = _our_env(task, goal_observable, overrides)
   state = reset(jax.random.split(jax.random.PRNGKey(0), len(vectors)),
                 jnp.asarray(vectors, jnp.float32))
   returns = np.zeros(len(vectors))
@@ -288,11 +296,60 @@ def print_transfer(rows):
           f"{r['native_return']:.0f} |")
 
 
+# ----- how much a policy's success moves under small changes ----------------
+# Each side's variants: the task as it is, then changes well inside what the
+# harness measures between the two models (mm-level hand motion): native with
+# a longer hand reset (the arm nearer rest, as ours starts) or its weld's time
+# constant 10% off; ours with its connect's time constant 10% off.
+NATIVE_VARIANTS = (("native", ()),
+                   ("native, hand reset 100 iterations", ("--reset_steps", "100")),
+                   ("native, weld 0.018 s", ("--weld_timeconst", "0.018")),
+                   ("native, weld 0.022 s", ("--weld_timeconst", "0.022")))
+OUR_VARIANTS = (("ours", ()),
+                ("ours, connect 0.025 s", (("hand_weld_timeconst", 0.025),)),
+                ("ours, connect 0.030 s", (("hand_weld_timeconst", 0.030),)))
+
+
+def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
+  """Success of one policy on each variant of each side, and the share of
+  resets whose outcome (success or not) equals the unchanged native task's."""
+  vectors = matched_vectors(task, resets, seed)
+  outcomes = {}
+  with tempfile.TemporaryDirectory() as tmp:
+    weights = os.path.join(tmp, "policy.npz")
+    step = policy_export.save_actor(workdir, weights, seed_index, step)
+    np.save(os.path.join(tmp, "v.npy"), vectors)
+    for name, flags in NATIVE_VARIANTS:
+      out = os.path.join(tmp, "native.npz")
+      run_native(venv, "transfer", task, weights, out, "--vectors",
+                 os.path.join(tmp, "v.npy"), *flags)
+      outcomes[name] = np.load(out)["success"] > 0
+    act = policy_export.numpy_policy(weights)
+    for name, overrides in OUR_VARIANTS:
+      _, success = our_closed_loop(task, vectors, act, False,
+                                   overrides=overrides)
+      outcomes[name] = success > 0
+  base = outcomes["native"]
+  return [{"task": task, "workdir": workdir, "seed_index": seed_index,
+           "step": step, "variant": name, "success": float(o.mean()),
+           "same_as_native": float((o == base).mean())}
+          for name, o in outcomes.items()]
+
+
+def print_sensitivity(rows):
+  print("| run | step | variant | success | same outcome as native |")
+  print("|---|---|---|---|---|")
+  for r in rows:
+    print(f"| {os.path.basename(r['workdir'].rstrip('/'))}[{r['seed_index']}]"
+          f" | {r['step']} | {r['variant']} | {r['success']:.2f} | "
+          f"{r['same_as_native']:.2f} |")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("command",
                       choices=("replay", "experts", "speed", "settle",
-                               "transfer"))
+                               "transfer", "sensitivity"))
   parser.add_argument("--tasks", nargs="+", default=list(TASKS))
   parser.add_argument("--task", help="transfer: the task of the runs")
   parser.add_argument("--workdir", nargs="+", default=[],
@@ -326,15 +383,20 @@ def main(argv=None):
     print_settle(rows)
   else:
     if args.task not in TASKS or not args.workdir:
-      parser.error("transfer needs --task (one of the six) and --workdir")
+      parser.error(f"{args.command} needs --task (one of the six) and "
+                   "--workdir")
     rows = []
     for workdir in args.workdir:
       indices = ([args.seed_index] if args.seed_index is not None
                  else range(policy_export.num_seeds(workdir)))
       for i in indices:
-        rows += transfer_table(args.task, [workdir], args.venv, args.resets,
-                               args.seed, i, args.step)
-    print_transfer(rows)
+        if args.command == "transfer":
+          rows += transfer_table(args.task, [workdir], args.venv, args.resets,
+                                 args.seed, i, args.step)
+        else:
+          rows += sensitivity_table(args.task, workdir, args.venv,
+                                    args.resets, args.seed, i, args.step)
+    (print_transfer if args.command == "transfer" else print_sensitivity)(rows)
   print(f"({time.time() - start:.0f} s)")
   if args.out:
     with open(args.out, "w") as f:

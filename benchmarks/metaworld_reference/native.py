@@ -25,10 +25,13 @@ Commands:
   settle TASK OUT.npz [--steps N]
       After the reset, N steps of zero hand actions (gripper open): the tcp's
       offset from the mocap at steps 0..N, (N + 1, 3), in metres.
-  transfer TASK POLICY.npz OUT.npz --vectors V.npy
+  transfer TASK POLICY.npz OUT.npz --vectors V.npy [--reset_steps N]
+      [--weld_timeconst T]
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
       given task vectors, goal hidden (the paper's setting): return and
-      success.
+      success. The two options perturb the native task for
+      ``compare.py sensitivity``: N iterations of the hand reset (Meta-world:
+      50) and the time constant of the mocap weld (Meta-world: 0.02 s).
 """
 
 from __future__ import annotations
@@ -153,8 +156,23 @@ class _Policy:
     self.get_action = act
 
 
-def transfer(task, policy_path, out, vectors):
+def perturb(env, reset_steps=None, weld_timeconst=None):
+  """Changes the native task: the hand reset's iterations, the weld's
+  time constant (the mocap weld is the model's one weld constraint)."""
+  import mujoco  # pylint: disable=import-outside-toplevel
+  if reset_steps is not None:
+    reset_hand = env._reset_hand  # pylint: disable=protected-access
+    env._reset_hand = lambda steps=50: reset_hand(steps=reset_steps)  # pylint: disable=protected-access
+  if weld_timeconst is not None:
+    welds = np.flatnonzero(env.model.eq_type == mujoco.mjtEq.mjEQ_WELD)
+    assert len(welds) == 1, welds
+    env.model.eq_solref[welds[0], 0] = weld_timeconst
+
+
+def transfer(task, policy_path, out, vectors, reset_steps=None,
+             weld_timeconst=None):
   env = make_env(task, goal_observable=False)
+  perturb(env, reset_steps, weld_timeconst)
   policy = _Policy(policy_export.numpy_policy(policy_path))
   runs = [rollout(env, v, policy=policy, steps=EPISODE) for v in vectors]
   np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
@@ -217,6 +235,8 @@ def main(argv=None):
   p.add_argument("policy")
   p.add_argument("out")
   p.add_argument("--vectors", required=True)
+  p.add_argument("--reset_steps", type=int, default=None)
+  p.add_argument("--weld_timeconst", type=float, default=None)
   args = parser.parse_args(argv)
   if args.command == "record":
     record(args.task, args.out, args.resets, args.steps, args.seed)
@@ -229,7 +249,8 @@ def main(argv=None):
   elif args.command == "settle":
     settle(args.task, args.out, args.steps)
   else:
-    transfer(args.task, args.policy, args.out, np.load(args.vectors))
+    transfer(args.task, args.policy, args.out, np.load(args.vectors),
+             args.reset_steps, args.weld_timeconst)
 
 
 if __name__ == "__main__":
