@@ -21,7 +21,7 @@ paper's N = 1000 steps between bilevel steps and a 1M-transition buffer:
 
 A chunk is ``L`` = ``log_frequency`` steps. MRN runs one bilevel step (and a
 relabel) per N steps: with L < N its cost per N steps is one chunk that
-crosses a multiple of N plus N/L − 1 chunks that do not, each timed at a
+starts at a multiple of N plus N/L − 1 chunks that do not, each timed at a
 fixed start step (``env_steps`` is reset before each timed chunk; the
 ``meta/steps`` metric of every timed chunk is checked, so a chunk timed as
 "bilevel" really ran one and a "plain" one did not). A PbRL step also pays
@@ -119,9 +119,9 @@ class _Run:
     cfg = self.config
     n, chunk = cfg.meta.num_meta_steps, cfg.log_frequency
     c = -(-(cfg.num_seed_steps + cfg.unsup.num_unsup_steps) // n) + 1
-    starts = {"bilevel": c * n - chunk} if self.is_mrn else {}
+    starts = {"bilevel": c * n} if self.is_mrn else {}
     if chunk < n or not self.is_mrn:
-      starts["plain"] = c * n
+      starts["plain"] = c * n - chunk if self.is_mrn else c * n
     return starts
 
   def time_round(self, round_index: int):

@@ -8,7 +8,8 @@ row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
 unlabelled pairs, pseudo-labels, cropping), RUNE's bonus on the reward the
 SAC update sees, MRN's bilevel step. Schedule (the official scripts'):
 
-* steps < ``num_seed_steps``: random actions, no updates;
+* steps < ``num_seed_steps``: random actions; updates once more than
+  ``num_seed_steps`` transitions are stored;
 * then ``num_unsup_steps`` of SAC on the k-NN state-entropy reward;
 * at ``num_seed_steps + num_unsup_steps``: the first feedback session
   (uniform queries), relabel the buffer, reset the critic, ``reset_update``
@@ -17,10 +18,10 @@ SAC update sees, MRN's bilevel step. Schedule (the official scripts'):
   relabel;
 * every step: SAC on the buffer's (learned) reward (RUNE: plus β_t times
   the ensemble's std of r̂ on the batch, at sampling time; the buffer keeps
-  the plain r̂); for MRN, every
-  ``num_meta_steps`` steps while labels remain, the bilevel step instead:
-  pseudo-step → outer Adam step of ψ → real critic/actor/α update with the new
-  reward → relabel.
+  the plain r̂); for MRN, at every multiple of ``num_meta_steps`` after
+  the first session while labels remain, the bilevel step instead (after
+  that step's session, if any, on its labels): pseudo-step → outer Adam step
+  of ψ → real critic/actor/α update with the new reward → relabel.
 
 Time limits are truncation everywhere (the bootstrap uses γ·(1 − terminal)),
 including inside the bilevel step, where the official code does not bootstrap
@@ -94,11 +95,11 @@ class PbRLPhases(RewardPhases):
     (seed steps), or SAC updates (:meth:`_sac_updates`). MRN's bilevel step
     is not among them: see :meth:`bilevel_update`."""
     step, cfg = ts.env_steps, self.config
-    idle = step < cfg.num_seed_steps
+    idle = step <= cfg.num_seed_steps
     if cfg.unsup.num_unsup_steps > 0:
-      # The unsupervised phase's last step has no update of its own, as in
-      # the official code: its slot is the first session's catch-up.
-      idle |= step + cfg.num_envs == self.unsup_end
+      # The step of the first session has no update of its own, as in the
+      # official code: its slot is the session's catch-up.
+      idle |= step == self.unsup_end
     index = jnp.where(idle, 0, 1)
     unsup = step < self.unsup_end
     branches = [lambda t, k: (t, {}),
@@ -107,13 +108,13 @@ class PbRLPhases(RewardPhases):
 
   def meta_block_iterations(self) -> int | None:
     """MRN: iterations per block of the train chunk; a bilevel step is due
-    only in a block's last iteration (a step count crosses a multiple of
+    only in a block's first iteration (its step is a multiple of
     ``num_meta_steps`` there, since chunks start at multiples of
     ``log_frequency`` and config validation makes one divide the other).
     None for PEBBLE.
 
-    The chunk runs a block's iterations in a scan whose switch has no
-    bilevel branch, and that last update after it (:meth:`bilevel_update`):
+    The chunk runs that first update before the block's scan, whose switch
+    has no bilevel branch (:meth:`bilevel_update`):
     the bilevel step writes ψ and the relabel writes the buffer's reward
     column, and inside every iteration's ``lax.switch`` they made XLA copy
     ψ, its Adam moments and the reward column on every iteration (1.2–1.8 s
@@ -126,14 +127,14 @@ class PbRLPhases(RewardPhases):
 
   def meta_due(self, ts):
     """MRN: whether this iteration's update is a bilevel step (if the seed
-    still has labels, :meth:`meta_active`): the SAC phase, and the step
-    crosses a multiple of ``num_meta_steps``. It depends on the step alone,
-    so under the seed vmap (``num_seeds``) it stays unbatched and its switch
+    still has labels, :meth:`meta_active`): as in the official scripts, the
+    step is a multiple of ``num_meta_steps`` past the first session (whose
+    step's slot is the catch-up), and the bilevel step runs after any
+    session of its step, on its labels. It depends on the step alone, so
+    under the seed vmap (``num_seeds``) it stays unbatched and its switch
     stays a switch."""
-    cfg = self.config
-    step, n = ts.env_steps, cfg.meta.num_meta_steps
-    crosses = (step // n) != ((step + cfg.num_envs) // n)
-    return self.is_mrn & crosses & (step >= self.unsup_end)
+    step, n = ts.env_steps, self.config.meta.num_meta_steps
+    return self.is_mrn & (step % n == 0) & (step > self.unsup_end)
 
   def meta_active(self, ts):
     """Whether MRN's bilevel step runs when due: labels spent, some left."""

@@ -59,11 +59,17 @@ def init(capacity: int, obs_size: int, action_size: int) -> ReplayBuffer:
 
 
 def insert(buffer: ReplayBuffer, obs, action, next_obs, true_reward, reward,
-           terminal, truncation) -> ReplayBuffer:
-  """Writes a batch of N transitions (leading axis N) at the ring position."""
+           terminal, truncation, valid=True) -> ReplayBuffer:
+  """Writes a batch of N transitions (leading axis N) at the ring position;
+  with ``valid`` (traced) false, writes nothing."""
   n = obs.shape[0]
   idx = (buffer.position + jnp.arange(n)) % buffer.capacity
-  put = lambda dst, src: dst.at[idx].set(src.astype(dst.dtype))
+  if valid is True:
+    put = lambda dst, src: dst.at[idx].set(src.astype(dst.dtype))
+  else:
+    put = lambda dst, src: dst.at[idx].set(
+        jnp.where(valid, src.astype(dst.dtype), dst[idx]))
+    n = jnp.where(valid, n, 0)
   return buffer.replace(
       obs=put(buffer.obs, obs), action=put(buffer.action, action),
       next_obs=put(buffer.next_obs, next_obs),

@@ -2,12 +2,13 @@
 
 The whole run is one pytree, :class:`TrainState`. Each jitted chunk is a
 ``lax.scan`` over ``log_frequency / num_envs`` iterations of
-(act → env step → insert → update); Python only drives phases (feedback
-sessions), evaluation, logging and checkpoints. The update an iteration runs
+(update → act → env step → insert), the official scripts' order; Python
+only drives phases (feedback sessions), evaluation, logging and
+checkpoints. The update an iteration runs
 is chosen inside the scan by ``lax.switch`` on the step count (seed: none;
 then SAC, on PEBBLE's state-entropy reward in its unsupervised phase and on
 the buffer's reward after it), so one program is compiled per run. MRN's
-bilevel step, due every ``num_meta_steps``, runs after the scan of each
+bilevel step, due every ``num_meta_steps``, runs before the scan of each
 block of that many steps (``Trainer._iterations``).
 
 ``train`` is built to be trusted unattended: every key is a function of
@@ -116,20 +117,20 @@ def switch_with_metrics(index, branches, *operands):
       index, [full(b, set(s)) for b, s in zip(branches, shapes)], *operands)
 
 
-def _merge_last_row(rows, last, length: int):
+def _merge_first_row(rows, first, length: int):
   """Per-iteration ``(metrics, present, updated)`` (each (length,)) with
-  the last iteration's update run after the scan (``last``: one row of
-  each, where present) merged into their last row."""
+  the first iteration's update run before the scan (``first``: one row of
+  each, where present) merged into their first row."""
   metrics, present, updated = rows
-  last_metrics, last_present, last_updated = last
+  first_metrics, first_present, first_updated = first
   metrics, present = dict(metrics), dict(present)
-  for k, value in last_metrics.items():
-    taken = last_present[k] > 0
+  for k, value in first_metrics.items():
+    taken = first_present[k] > 0
     zeros = jnp.zeros((length,), jnp.float32)
     column, seen = metrics.get(k, zeros), present.get(k, zeros)
-    metrics[k] = column.at[-1].set(jnp.where(taken, value, column[-1]))
-    present[k] = seen.at[-1].set(jnp.maximum(seen[-1], last_present[k]))
-  updated = updated.at[-1].set(jnp.maximum(updated[-1], last_updated))
+    metrics[k] = column.at[0].set(jnp.where(taken, value, column[0]))
+    present[k] = seen.at[0].set(jnp.maximum(seen[0], first_present[k]))
+  updated = updated.at[0].set(jnp.maximum(updated[0], first_updated))
   return metrics, present, updated
 
 
@@ -251,9 +252,8 @@ class Trainer:
       stored_reward = true_reward
     else:
       stored_reward = self.pbrl.reward_for_insert(ts, obs, action)
-    buffer = replay.insert(ts.buffer, obs, action,
-                           env_state.info["terminal_obs"], true_reward,
-                           stored_reward, terminal, truncation)
+    transitions = (obs, action, env_state.info["terminal_obs"], true_reward,
+                   stored_reward, terminal, truncation)
     # Episode bookkeeping for logging and the teacher's margin.
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes, true_reward,
@@ -263,8 +263,9 @@ class Trainer:
       pbrl = self.pbrl.record_step(pbrl, obs, action, true_reward,
                                    env_state.done > 0, ts.env_state)
     return ts.replace(
-        env_state=env_state, buffer=buffer, episode_return=episode_return,
-        recent_returns=recent, num_episodes=num_episodes, pbrl=pbrl)
+        env_state=env_state, episode_return=episode_return,
+        recent_returns=recent, num_episodes=num_episodes,
+        pbrl=pbrl), transitions
 
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
                   num_updates: int | None = None,
@@ -289,11 +290,11 @@ class Trainer:
   def _update(self, ts: TrainState, key, peeled=None):
     """The update of this iteration, chosen by phase; returns a mask too.
 
-    With ``peeled`` (traced) true and MRN's bilevel step due, it runs none:
-    :meth:`_iterations` runs that update after the block's scan.
+    With ``peeled`` true and MRN's bilevel step due, it runs none: the
+    block's bilevel step takes its place (:meth:`_run_iterations`).
     """
     step = ts.env_steps
-    seeding = step < self.config.num_seed_steps
+    seeding = step <= self.config.num_seed_steps
     if self.pbrl is None:
       branches = [lambda t, k: (t, {}),
                   lambda t, k: self.sac_updates(t, k, use_true_reward=True)]
@@ -305,42 +306,74 @@ class Trainer:
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
-  def _iteration(self, ts: TrainState, peeled):
+  def _update_half(self, ts: TrainState, peeled=None):
+    """The first half of the iteration at ``env_steps`` t: its keys, and the
+    update on the t transitions stored. Returns the env half's key too."""
     key, env_key, update_key = jax.random.split(ts.key, 3)
-    ts = self._env_step(ts.replace(key=key), env_key)
-    ts, metrics, present, updated = self._update(ts, update_key, peeled)
-    ts = ts.replace(env_steps=ts.env_steps + self.config.num_envs)
-    return ts, (metrics, present, updated, update_key)
+    ts, metrics, present, updated = self._update(ts.replace(key=key),
+                                                 update_key, peeled)
+    return ts, env_key, (metrics, present, updated)
+
+  def _env_half(self, ts: TrainState, env_key):
+    """The second half: the env step. Returns the transitions it made
+    (t + 1 .. t + num_envs) for the replay buffer, which the next
+    iteration's first half inserts (:meth:`_run_iterations`)."""
+    ts, transitions = self._env_step(ts, env_key)
+    return ts.replace(env_steps=ts.env_steps + self.config.num_envs), (
+        transitions)
+
+  def _run_iterations(self, ts: TrainState, length: int, bilevel: bool):
+    """``length`` iterations, each in the official scripts' order: the
+    update at t on the t transitions stored, then the env step. A feedback
+    session at t runs before them (between chunks), so the update at t sees
+    its labels.
+
+    Each iteration first inserts the previous one's transitions into the
+    replay buffer (none in the first; the last one's go in after the scan):
+    an insert after the update's switch, which reads the buffer, made XLA
+    copy the buffer's columns in every iteration. With ``bilevel`` (a block
+    of MRN's chunk, :meth:`PbRLPhases.meta_block_iterations`), the first
+    update is the bilevel step where one is due
+    (:meth:`PbRLPhases.bilevel_update`), run before the scan with the key
+    its iteration would have had.
+    """
+    def body(carry, peeled):
+      ts, transitions, valid = carry
+      ts = ts.replace(buffer=replay.insert(ts.buffer, *transitions,
+                                           valid=valid))
+      ts, env_key, row = self._update_half(ts, peeled)
+      ts, transitions = self._env_half(ts, env_key)
+      return (ts, transitions, jnp.asarray(True)), row
+
+    peeled = None
+    if bilevel:
+      _, _, update_key = jax.random.split(ts.key, 3)  # the first iteration's
+      ts, *meta = self.pbrl.bilevel_update(ts, update_key)
+      peeled = jnp.arange(length) == 0
+    none = jax.tree.map(
+        lambda x: jnp.zeros(x.shape, x.dtype),
+        jax.eval_shape(lambda t, k: self._env_step(t, k)[1], ts, ts.key))
+    (ts, transitions, _), rows = jax.lax.scan(
+        body, (ts, none, jnp.asarray(False)), peeled, length=length)
+    ts = ts.replace(buffer=replay.insert(ts.buffer, *transitions))
+    if bilevel:
+      rows = _merge_first_row(rows, meta, length)
+    return ts, rows
 
   def _iterations(self, ts: TrainState):
-    """The chunk's scan; per-iteration (metrics, present, updated).
+    """The chunk's iterations; per-iteration (metrics, present, updated).
 
     For MRN, a scan over blocks of :meth:`PbRLPhases.meta_block_iterations`
     iterations: a block's scan has no bilevel branch, and where the bilevel
-    step is due in its last iteration, that update runs after the scan
-    (:meth:`PbRLPhases.bilevel_update`), with the key and step it would
-    have had. The result is the same as that of one scan whose every
-    iteration could run the bilevel step, without its cost.
+    step is due in its first iteration, that update runs before the scan.
     """
     n = self.iterations_per_chunk
     block = None if self.pbrl is None else self.pbrl.meta_block_iterations()
     if block is None:
-      ts, (metrics, present, updated, _) = jax.lax.scan(
-          self._iteration, ts, None, length=n)
-      return ts, (metrics, present, updated)
-    peeled = jnp.arange(block) == block - 1
-    num_envs = self.config.num_envs
-
-    def one_block(ts, _):
-      ts, (metrics, present, updated, keys) = jax.lax.scan(
-          self._iteration, ts, peeled)
-      end = ts.env_steps
-      ts, *last = self.pbrl.bilevel_update(
-          ts.replace(env_steps=end - num_envs), keys[-1])
-      rows = _merge_last_row((metrics, present, updated), last, block)
-      return ts.replace(env_steps=end), rows
-
-    ts, rows = jax.lax.scan(one_block, ts, None, length=n // block)
+      return self._run_iterations(ts, n, bilevel=False)
+    ts, rows = jax.lax.scan(
+        lambda ts, _: self._run_iterations(ts, block, bilevel=True), ts,
+        None, length=n // block)
     return ts, jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), rows)
 
   def _chunk(self, ts: TrainState):

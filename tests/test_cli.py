@@ -47,7 +47,9 @@ def test_sac_cli_run_writes_the_run_directory(tmp_path):
   assert "true return" in out
   rows = _rows(workdir)
   assert [int(r["step"]) for r in rows] == [0, 100, 200]
-  assert float(rows[-1]["training/updates_fraction"]) == 1.0
+  # Updates start once more than num_seed_steps (100) transitions are stored:
+  # in the chunk of steps 100-199, every iteration but the first.
+  assert float(rows[-1]["training/updates_fraction"]) == pytest.approx(0.99)
   assert float(rows[-1]["training/critic_loss"]) > 0
   assert rows[-1]["eval/episode_return"] != ""
   config = json.load(open(os.path.join(workdir, "config.json")))

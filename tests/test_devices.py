@@ -92,7 +92,7 @@ def test_two_processes_train_their_seeds_like_one_process(seeds_runs,
         0, 0, 5, 10, 12, 12], seed
     assert [float(r["pbrl/num_sessions"]) for r in rows] == [
         0, 0, 1, 2, 3, 3], seed
-    assert [float(r["meta/steps"]) for r in rows] == [0, 0, 2, 2, 0, 0], seed
+    assert [float(r["meta/steps"]) for r in rows] == [0, 0, 1, 2, 0, 0], seed
   compared = 0
   for i, step in enumerate(steps):
     for j, seed in enumerate((3, 4)):

@@ -219,7 +219,7 @@ def test_pbrl_run_killed_and_interrupted_matches_the_uninterrupted_run(
   assert [r["pbrl/total_feedback"] for r in rows[2:]] == [
       "0.0", "5.0", "10.0", "12.0"][:len(rows) - 2]
   assert [r["meta/steps"] for r in rows[2:]] == [
-      "0.0", "2.0", "2.0", "0.0"][:len(rows) - 2]
+      "0.0", "1.0", "2.0", "0.0"][:len(rows) - 2]
 
 
 # -- in-process runs -------------------------------------------------------
@@ -249,12 +249,13 @@ def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
   insert = train.replay.insert
 
   def poisoned_insert(buffer, obs, action, next_obs, true_reward, reward,
-                      *rest):
+                      *rest, **options):
     # The environment's reward turns NaN from env step 450 on.
     nan = buffer.position + jnp.arange(obs.shape[0]) >= 450
     true_reward = jnp.where(nan, jnp.nan, true_reward)
     reward = jnp.where(nan, jnp.nan, reward)
-    return insert(buffer, obs, action, next_obs, true_reward, reward, *rest)
+    return insert(buffer, obs, action, next_obs, true_reward, reward, *rest,
+                  **options)
 
   monkeypatch.setattr(train.replay, "insert", poisoned_insert)
   workdir = str(tmp_path)

@@ -111,9 +111,10 @@ def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(
   for a, b in zip(jax.tree.leaves(seeds.unstack(ts, 1)),
                   jax.tree.leaves(seeds.unstack(before, 1))):
     np.testing.assert_array_equal(a, b)  # seed 4 untouched
-  ts, metrics = seeded.train_chunk(ts)  # steps 200-300 cross N = 50 twice
+  # Steps 200-300: a bilevel step at 250 (200 is the first session's step).
+  ts, metrics = seeded.train_chunk(ts)
   per_seed = train.host_metrics(metrics, NUM_SEEDS)
-  assert per_seed[0]["meta/steps"] == 2
+  assert per_seed[0]["meta/steps"] == 1
   assert per_seed[1]["meta/steps"] == 0
   assert "meta/outer_loss" not in per_seed[1]
 

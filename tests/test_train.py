@@ -93,9 +93,10 @@ def test_pbrl_run_learns_and_spends_exactly_its_label_budget(tmp_path, module):
   assert not intrinsic[0] and intrinsic[1] > 0  # seed, then the unsup phase
   if module is mrn:
     meta_steps = [_value(r, "meta/steps") or 0 for r in rows[1:]]
-    # N = 50: two bilevel steps per 100-step chunk while labels remain (the
-    # chunks from 200 to 800), none once the session at 900 spent the budget.
-    assert meta_steps[2:9] == [2] * 7 and meta_steps[9:] == [0] * 21
+    # N = 50: a bilevel step at every multiple of 50 after the first session
+    # (200) while labels remain (250 to 850: one in the chunk from 200, two
+    # in each to 800), none once the session at 900 spent the budget.
+    assert meta_steps[2:9] == [1] + [2] * 6 and meta_steps[9:] == [0] * 21
     # What the bilevel steps do to ψ (one Adam step each, the only updates
     # of ψ between sessions): test_train_invariants.py.
   else:

@@ -6,6 +6,8 @@ per env step, a 12-label budget asked 5 at a time (so the last session would
 overshoot), and a bilevel step every 50 steps.
 """
 
+import re
+
 import jax
 import jax.extend
 import jax.numpy as jnp
@@ -79,18 +81,20 @@ def test_every_phase_does_updates_per_step_updates(run):
   _, chunks, _ = run
   counts = [int(c["after"].sac.num_updates) for c in chunks]
   per_chunk = ITERATIONS * UPDATES
-  # seed: none; unsup: 3 per iteration but the last (its slot is the first
-  # session's catch-up); first session: the critic reset's catch-up; then 3
+  # An iteration at t updates on the t transitions stored, then steps the
+  # envs (the official order). seed: none, nor at t = 100 (updates need more
+  # than num_seed_steps stored); unsup: 3 per iteration; the first session's
+  # step (t = 200) has none (its slot is the critic reset's catch-up); then 3
   # per iteration, the bilevel step taking one of them.
   unsup = per_chunk - UPDATES
-  assert counts == [0, unsup, unsup + per_chunk + RESET_UPDATES,
-                    unsup + 2 * per_chunk + RESET_UPDATES,
-                    unsup + 3 * per_chunk + RESET_UPDATES,
-                    unsup + 4 * per_chunk + RESET_UPDATES]
+  first = unsup + unsup + RESET_UPDATES
+  assert counts == [0, unsup, first, first + per_chunk,
+                    first + 2 * per_chunk, first + 3 * per_chunk]
   meta_steps = [float(c["metrics"].get("meta/steps", 0)) for c in chunks]
-  # Steps 248 and 298, 348 and 398 cross a multiple of N = 50; none once the
-  # budget is spent (after the session at 400).
-  assert meta_steps == [0, 0, 2, 2, 0, 0]
+  # At steps 250, 300 and 350, multiples of N = 50 past the first session
+  # (200); the one at 300 after that step's session, on its labels; none
+  # once the session at 400 has spent the budget.
+  assert meta_steps == [0, 0, 1, 2, 0, 0]
 
 
 class _At:
@@ -120,9 +124,10 @@ def _official_schedule(config):
 def test_one_env_at_ratio_one_keeps_the_official_schedule():
   """With 1 env and ``update_to_data`` 1, seed steps, unsupervised steps,
   sessions and bilevel steps fall at the official code's env steps. Our
-  iteration at ``env_steps`` t stores transition t + 1 and then updates, so
-  its update is the official loop's at step s = t + 1 (the same transitions
-  stored); a session runs before the iteration at t = s."""
+  iteration at ``env_steps`` t updates on the t transitions stored and then
+  stores transition t + 1, as the official loop's step s = t does; a session
+  at s runs before the iteration at t = s, so before that step's update or
+  bilevel step, as in the official loop."""
   config = _config()
   config.num_envs, config.update_to_data = 1, 1.0
   config.num_seed_steps, config.unsup.num_unsup_steps = 30, 40
@@ -133,10 +138,10 @@ def test_one_env_at_ratio_one_keeps_the_official_schedule():
   assert trainer.updates_per_step == 1
   pbrl = trainer.pbrl
   update, session, bilevel = _official_schedule(config)
-  ours_update = [False] + [bool(pbrl.update_branches(_At(t))[1] == 1)
-                           for t in range(config.num_train_steps - 1)]
-  ours_bilevel = [False] + [bool(pbrl.meta_due(_At(t)))
-                            for t in range(config.num_train_steps - 1)]
+  ours_update = [bool(pbrl.update_branches(_At(t))[1] == 1)
+                 for t in range(config.num_train_steps)]
+  ours_bilevel = [bool(pbrl.meta_due(_At(t)))
+                  for t in range(config.num_train_steps)]
   ours_session = [pbrl.session_due(s) for s in range(config.num_train_steps)]
   assert ours_update == update
   assert ours_session == session
@@ -182,7 +187,9 @@ def test_critic_reset_and_catch_up_only_at_the_first_session(run):
     assert adam_count(c["session"]) == adam_count(c["before"])
     jax.tree.map(np.testing.assert_array_equal, c["before"].sac.critic_params,
                  c["session"].sac.critic_params)
-  assert adam_count(later["before"]) == RESET_UPDATES + ITERATIONS * UPDATES
+  # The session's step has no update of its own: its slot is the catch-up.
+  assert adam_count(later["before"]) == (RESET_UPDATES +
+                                         (ITERATIONS - 1) * UPDATES)
 
 
 def _assert_buffer_relabelled(state):
@@ -217,12 +224,12 @@ def _adam_count(state) -> int:
 
 def test_bilevel_steps_are_the_only_updates_of_psi_inside_a_chunk(run):
   """ψ moves inside a chunk exactly when bilevel steps run, by one Adam step
-  each: two per chunk while labels are left (N = 50, 100-step chunks), none
-  once the budget is spent (the session at 400 spends it) or before the
-  first session. The same run without the bilevel step (PEBBLE) keeps ψ
-  fixed between sessions."""
+  each: at the multiples of N = 50 past the first session (200) while labels
+  are left (250; 300 and 350), none once the budget is spent (the session at
+  400 spends it) or before. The same run without the bilevel step (PEBBLE)
+  keeps ψ fixed between sessions."""
   _, chunks, _ = run
-  expected = {0: 0, 100: 0, 200: 2, 300: 2, 400: 0, 500: 0}
+  expected = {0: 0, 100: 0, 200: 1, 300: 2, 400: 0, 500: 0}
   for c in chunks:
     steps = int(c["metrics"].get("meta/steps", 0))
     assert steps == expected[c["step"]], (c["step"], steps)
@@ -318,21 +325,24 @@ def test_evaluator_return_and_success_on_the_probe():
 
 
 def test_chunk_does_not_copy_the_reward_column_each_iteration(run):
-  """A switch branch that relabelled the buffer made XLA copy a (capacity,)
-  column in each of the four branches, so in every iteration, bilevel step
-  or not (MRN ran at 0.8× SAC's steps/s at 256×2). The relabel now runs
-  after the switch; the one copy left is inside the relabel's own loop,
-  whose carry is (chunk index, rewards, ...), and runs only where due."""
+  """No buffer column is copied in the chunk but inside the relabel's own
+  loop (whose carry is (chunk index, rewards, ...); it runs only where due).
+  A switch branch that relabelled the buffer made XLA copy the (capacity,)
+  reward column in every iteration, bilevel step or not (MRN ran at 0.8×
+  SAC's steps/s at 256×2); a scan body that read the buffer in the update's
+  switch and then wrote it with the env step's insert made XLA copy the
+  reward and observation columns in every iteration."""
   trainer = run[0]
   ts = trainer.init_state(jax.random.PRNGKey(1))
   text = trainer.train_chunk.lower(ts).compile().as_text()
   column = f"f32[{trainer.capacity}]"
   relabel_carry = f"(s32[], {column}, s32[], {column})"
+  buffer_copy = re.compile(rf"= \w+\[{trainer.capacity}[\],]\S* copy\(")
   computation, copies = "", []
   for line in text.splitlines():
     if line and not line.startswith(" ") and "{" in line:
       computation = line  # the header of an HLO computation
-    elif f"= {column}{{0}} copy(" in line and relabel_carry not in computation:
+    elif buffer_copy.search(line) and relabel_carry not in computation:
       copies.append(computation.split(" ")[0])
   assert copies == []
 
@@ -356,8 +366,8 @@ def test_bilevel_step_and_relabel_run_once_per_block_not_per_iteration(run):
   after it, made XLA copy ψ, its Adam moments and the reward column on
   every iteration: MRN ran at 0.78× SAC's steps/s at 256×2. The chunk now
   scans blocks of ``num_meta_steps / num_envs`` iterations whose switch has
-  no bilevel branch, and runs a block's last update, where the bilevel step
-  is due, after the block's scan."""
+  no bilevel branch, and runs a block's first update, where the bilevel step
+  is due, before the block's scan."""
   trainer = run[0]
   ts = trainer.init_state(jax.random.PRNGKey(1))
   jaxpr = jax.make_jaxpr(trainer._chunk)(ts).jaxpr
