@@ -170,9 +170,10 @@ def cpu_cells() -> list[Cell]:
 
 # The side-by-side protocol with the official scripts
 # (benchmarks/official_learning): 1 env, one SAC update per env step, 10
-# evaluation episodes every 10k steps; the rest is the CPU size.
+# evaluation episodes every 10k steps, f32 matmuls as theirs on any CPU; the
+# rest is the CPU size.
 SIDE_BY_SIDE = (("num_envs", 1), ("update_to_data", 1.0),
-                ("num_eval_episodes", 10))
+                ("num_eval_episodes", 10), ("sac.matmul_dtype", "float32"))
 
 
 def side_by_side_cells() -> list[Cell]:

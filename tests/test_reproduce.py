@@ -69,6 +69,10 @@ def test_side_by_side_cells_follow_the_official_harness_protocol():
     c = cell.config()
     t = harness.TASKS[harness.ALIASES.get(cell.task, cell.task)]
     assert (c.num_envs, c.update_to_data, c.num_seeds) == (1, 1.0, 5), cell.name
+    assert c.sac.matmul_dtype == "float32", cell.name  # the official code's
+    if cell.algo == "sac":  # plain SAC on both sides
+      assert harness.overrides(cell.task.replace("-", "_"), "sac", 1, "d", p
+                               ).count("num_unsup_steps=0") == 1
     assert (c.num_train_steps, c.num_seed_steps, c.eval_frequency,
             c.num_eval_episodes) == (p["steps"], p["num_seed_steps"],
                                      p["eval_frequency"],

@@ -43,9 +43,9 @@ per env step, 1000 seed steps then 9000 unsupervised (state-entropy) steps,
 the first session uniform), ``reward_update`` 50 (walker_walk) or 10
 (Meta-world), MRN's N (``num_meta_steps``) 1000 for walker_walk and 5000 for
 button-press, evaluation every 10k steps with 10 episodes. SAC (true reward,
-``train_SAC.py``) gets the same seed and unsupervised steps (its script runs
-the same state-entropy phase and critic reset; ``--sac_unsup_steps 0`` gives
-plain SAC). ``num_train_steps`` is passed as ``--steps`` + 1: the official loop
+``train_SAC.py``) is plain SAC after the same 1000 seed steps, as ours
+(``mrn-reproduce --suite side_by_side``); ``--sac_unsup_steps N`` gives it
+its script's state-entropy phase and critic reset instead. ``num_train_steps`` is passed as ``--steps`` + 1: the official loop
 evaluates at the start of an episode, so with exactly ``--steps`` it stops
 before the final evaluation; one extra env step makes it evaluate at
 ``--steps`` and changes nothing else.
@@ -133,8 +133,8 @@ def overrides(task, method, seed, run_dir, proto, sac_unsup_steps=None):
   """The hydra overrides of one cell, in the official scripts' keys."""
   t = TASKS[task]
   unsup = proto["num_unsup_steps"]
-  if method == "sac" and sac_unsup_steps is not None:
-    unsup = sac_unsup_steps
+  if method == "sac":
+    unsup = sac_unsup_steps or 0
   o = [
       f"env={t['env']}", f"seed={seed}",
       f"num_train_steps={proto['steps'] + 1}",
@@ -422,7 +422,7 @@ def main(argv=None):
   r.add_argument("--smoke", action="store_true",
                  help="the scaled-down schedule (see the module docstring)")
   r.add_argument("--sac_unsup_steps", type=int, default=None,
-                 help="SAC's unsupervised steps (default: the protocol's)")
+                 help="SAC's unsupervised steps (default 0: plain SAC)")
   r.add_argument("--threads", type=int, default=1,
                  help="torch threads per run (OMP_NUM_THREADS; 0: torch's "
                  "default, the core count)")
