@@ -241,7 +241,11 @@ class Trainer:
     seeding = ts.env_steps < self.config.num_seed_steps
     return jnp.where(seeding, random_action, policy_action)
 
-  def _env_step(self, ts: TrainState, key) -> TrainState:
+  def _env_step(self, ts: TrainState, key):
+    """The second half of the iteration at ``env_steps`` t: the env step.
+    Returns the state and the transitions it made (t + 1 .. t + num_envs)
+    for the replay buffer, which the next iteration inserts
+    (:meth:`_run_iterations`)."""
     obs = ts.env_state.obs
     action = self._act(ts, key)
     env_state = self.env.step(ts.env_state, action)
@@ -264,8 +268,8 @@ class Trainer:
                                    env_state.done > 0, ts.env_state)
     return ts.replace(
         env_state=env_state, episode_return=episode_return,
-        recent_returns=recent, num_episodes=num_episodes,
-        pbrl=pbrl), transitions
+        recent_returns=recent, num_episodes=num_episodes, pbrl=pbrl,
+        env_steps=ts.env_steps + self.config.num_envs), transitions
 
   def sac_updates(self, ts: TrainState, key, use_true_reward: bool,
                   num_updates: int | None = None,
@@ -306,21 +310,18 @@ class Trainer:
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
+  @staticmethod
+  def _iteration_keys(ts: TrainState):
+    """An iteration's (next state key, env step key, update key)."""
+    return jax.random.split(ts.key, 3)
+
   def _update_half(self, ts: TrainState, peeled=None):
-    """The first half of the iteration at ``env_steps`` t: its keys, and the
-    update on the t transitions stored. Returns the env half's key too."""
-    key, env_key, update_key = jax.random.split(ts.key, 3)
+    """The first half of the iteration at ``env_steps`` t: the update on the
+    t transitions stored. Returns the env step's key too."""
+    key, env_key, update_key = self._iteration_keys(ts)
     ts, metrics, present, updated = self._update(ts.replace(key=key),
                                                  update_key, peeled)
     return ts, env_key, (metrics, present, updated)
-
-  def _env_half(self, ts: TrainState, env_key):
-    """The second half: the env step. Returns the transitions it made
-    (t + 1 .. t + num_envs) for the replay buffer, which the next
-    iteration's first half inserts (:meth:`_run_iterations`)."""
-    ts, transitions = self._env_step(ts, env_key)
-    return ts.replace(env_steps=ts.env_steps + self.config.num_envs), (
-        transitions)
 
   def _run_iterations(self, ts: TrainState, length: int, bilevel: bool):
     """``length`` iterations, each in the official scripts' order: the
@@ -342,12 +343,12 @@ class Trainer:
       ts = ts.replace(buffer=replay.insert(ts.buffer, *transitions,
                                            valid=valid))
       ts, env_key, row = self._update_half(ts, peeled)
-      ts, transitions = self._env_half(ts, env_key)
+      ts, transitions = self._env_step(ts, env_key)
       return (ts, transitions, jnp.asarray(True)), row
 
     peeled = None
     if bilevel:
-      _, _, update_key = jax.random.split(ts.key, 3)  # the first iteration's
+      _, _, update_key = self._iteration_keys(ts)  # the first iteration's
       ts, *meta = self.pbrl.bilevel_update(ts, update_key)
       peeled = jnp.arange(length) == 0
     none = jax.tree.map(

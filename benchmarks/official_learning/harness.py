@@ -45,10 +45,11 @@ the first session uniform), ``reward_update`` 50 (walker_walk) or 10
 button-press, evaluation every 10k steps with 10 episodes. SAC (true reward,
 ``train_SAC.py``) is plain SAC after the same 1000 seed steps, as ours
 (``mrn-reproduce --suite side_by_side``); ``--sac_unsup_steps N`` gives it
-its script's state-entropy phase and critic reset instead. ``num_train_steps`` is passed as ``--steps`` + 1: the official loop
-evaluates at the start of an episode, so with exactly ``--steps`` it stops
-before the final evaluation; one extra env step makes it evaluate at
-``--steps`` and changes nothing else.
+its script's state-entropy phase and critic reset instead.
+``num_train_steps`` is passed as ``--steps`` + 1: the official loop evaluates
+at the start of an episode, so with exactly ``--steps`` it stops before the
+final evaluation; one extra env step makes it evaluate at ``--steps`` and
+changes nothing else.
 
 ``--smoke`` scales the schedule down (4000 steps: 1000 seed, 1000
 unsupervised, a session of 10 labels every 1000 steps up to 30, N = 500 for
