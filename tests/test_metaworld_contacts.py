@@ -228,3 +228,47 @@ def test_inner_colliders_are_paired_with_no_hand_collider():
   for name in inner:
     partners = {b for a, b in pairs if a == name}
     assert partners and not partners & set(scene.HAND_GEOMS), (name, partners)
+
+
+_SOFTEN_XML = """<mujoco><option cone="pyramidal"/><worldbody>
+  <geom name="floor" type="plane" size="1 1 0.1"/>
+  <body><freejoint/><geom name="a" type="box" size="0.1 0.1 0.1"/></body>
+  <body pos="0.5 0 0"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.1"/></body>
+</worldbody><contact>
+  <pair geom1="a" geom2="floor" condim="4" friction="2 2 0.1 0.002 0.002" solimp="0.97 0.99 0.01"/>
+  <pair geom1="b" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001" solimp="0.97 0.99 0.01"/>
+  <pair geom1="a" geom2="b" condim="1" solimp="0.97 0.99 0.01"/>
+</contact></mujoco>"""
+
+
+def test_soften_as_elliptic_divides_the_impedance_ratio_by_2_mu_squared():
+  model = mujoco.MjModel.from_xml_string(_SOFTEN_XML)
+  scene.soften_as_elliptic(model)
+
+  def softened(d, mu):  # (1 - d') / d' = (1 - d) / d / (2 mu^2)
+    ratio = (1 - d) / d / (2 * mu * mu)
+    return 1 / (1 + ratio)
+
+  np.testing.assert_allclose(model.pair_solimp[0, :2],
+                             [softened(0.97, 2), softened(0.99, 2)], rtol=1e-12)
+  np.testing.assert_allclose(model.pair_solimp[0, :2], [0.996149, 0.998739],
+                             atol=1e-6)
+  np.testing.assert_allclose(model.pair_solimp[1, :2], [0.984772, 0.994975],
+                             atol=1e-6)
+  # frictionless rows are not pyramidal: unchanged; width and shape too
+  np.testing.assert_allclose(model.pair_solimp[2, :2], [0.97, 0.99])
+  np.testing.assert_allclose(model.pair_solimp[:, 2], 0.01)
+
+
+def test_every_task_softens_its_pyramidal_contacts():
+  """The envs' models carry the softened impedance (the hammer's grip and
+  the sweep-into puck's carry depend on it); turned off, they do not."""
+  for task in sorted(TASKS):
+    soft = _model(task)
+    config = base.default_config()
+    config.soften_as_elliptic = False
+    plain = TASKS[task](config).mj_model
+    frictional = plain.pair_dim > 1
+    assert frictional.any(), task
+    assert np.all(soft.pair_solimp[frictional, 0]
+                  > plain.pair_solimp[frictional, 0]), task

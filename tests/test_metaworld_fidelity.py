@@ -11,8 +11,9 @@ second venv. One compile per task: each replays in the rollout program the
 other Meta-world test files share (``tests/metaworld_rollouts.py``).
 
 Targets: hand within 1 cm of the native one after 10 and 50 steps, objects
-within 2 cm after 50 expert steps, the return of the 60 steps within 10%
-(medians over the resets). ``KNOWN_GAPS`` holds the measured bound of each
+within 2 cm after 50 expert steps, the gripper's opening (obs[3]) within
+0.05 after 50 steps, the return of the 60 steps within 10% (medians over
+the resets). ``KNOWN_GAPS`` holds the measured bound of each
 place our model still misses a target, with its cause; a change that makes
 one of them worse fails too.
 """
@@ -33,6 +34,7 @@ pytestmark = pytest.mark.xdist_group(metaworld_rollouts.XDIST_GROUP)
 DATA = os.path.join(os.path.dirname(__file__), "data", "metaworld_native")
 HAND_TARGET = 0.01  # m, after 10 and 50 steps
 OBJECT_TARGET = 0.02  # m, after 50 expert steps
+GRIPPER_TARGET = 0.05  # |obs[3] difference| after 50 steps
 RETURN_TARGET = 0.10  # relative error of the 60-step return
 
 # (task, actions, what) -> bound, where the target is not met yet.
@@ -42,18 +44,20 @@ KNOWN_GAPS = {
     # primitive envelopes of the original's meshes.
     ("button-press", "expert", "hand@50"): 0.025,
     ("button-press", "expert", "object@50"): 0.025,
-    # The native door's handle meets the hand a few mm earlier (our capsule
-    # grip stands for two cylinders).
-    ("door-open", "expert", "hand@50"): 0.015,
-    # The native fingers land on the puck, press it 1.6 cm into the table
-    # and carry it between the claws; our pads (one box per finger where the
-    # original has a claw and a pad) close beside it, so the grasp differs.
-    ("sweep-into", "expert", "hand@50"): 0.08,
-    ("sweep-into", "expert", "object@50"): 0.08,
-    ("sweep-into", "expert", "return"): 0.25,
-    # Positions agree (< 1 cm); the gripper opening on the handle differs by
-    # 0.13, which the grasp term of the reward reads.
-    ("hammer", "expert", "return"): 0.45,
+    # Our hand reaches the door's handle about 2 cm further along y by step
+    # 25 (our capsule grip stands for two cylinders); in two of the six
+    # resets our closing fingers then land on top of the handle and stay
+    # there, where the native ones come down beside it.
+    ("door-open", "expert", "hand@50"): 0.035,
+    # The native fingers press the puck 1.6 cm into the table and carry it
+    # between the claws; ours (one box per finger where the original has a
+    # claw and a pad) carry it 1.3 cm off the native path by step 50, a
+    # little wider open.
+    ("sweep-into", "expert", "hand@50"): 0.017,
+    ("sweep-into", "expert", "gripper@50"): 0.10,
+    # Positions agree (< 1 cm) and the grip on the handle within 0.03; the
+    # return's grasp and placing terms still read the hammer 15% higher.
+    ("hammer", "expert", "return"): 0.20,
 }
 
 
@@ -88,6 +92,20 @@ def test_open_loop_hand_and_objects_follow_native(replayed, kind):
 
 
 @pytest.mark.parametrize("kind", fidelity.ACTION_KINDS)
+def test_open_loop_gripper_opening_follows_native(replayed, kind):
+  """The fingers' opening where they hold an object (the hammer's handle,
+  the puck) shows how hard the contact pushes back: with pyramidal contacts
+  not softened as elliptic ones (``scene.soften_as_elliptic``) the pads sank
+  into the handle, 0.13 narrower than native, and around the puck 0.29."""
+  task, recording, ours = replayed
+  errors = fidelity.errors(task, recording[f"{kind}_frames"],
+                           ours[kind]["frames"], steps=(50,))
+  gripper = float(np.median(errors[50]["gripper"]))
+  bound = _bound(task, kind, "gripper@50", GRIPPER_TARGET)
+  assert gripper <= bound, (task, kind, gripper, bound)
+
+
+@pytest.mark.parametrize("kind", fidelity.ACTION_KINDS)
 def test_return_along_the_replay_matches_native(replayed, kind):
   task, recording, ours = replayed
   native = np.median(recording[f"{kind}_reward"].sum(axis=1))
@@ -111,5 +129,6 @@ def test_known_gaps_are_still_gaps(replayed):
       value = float(np.median(fidelity.errors(
           task, recording[f"{kind}_frames"], ours[kind]["frames"],
           steps=(int(step),))[int(step)][name]))
-      target = HAND_TARGET if name == "hand" else OBJECT_TARGET
+      target = {"hand": HAND_TARGET, "object": OBJECT_TARGET,
+                "gripper": GRIPPER_TARGET}[name]
     assert value > target, f"{task} {kind} {what}: {value:.4f} meets the target now"

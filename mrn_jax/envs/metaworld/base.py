@@ -89,8 +89,11 @@ def default_config() -> config_dict.ConfigDict:
       hand_damping=0.0,
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
       arm_load=scene.ARM_LOAD,  # N down on the hand: the arm's weight
-      solver_iterations=4,
-      solver_ls_iterations=8,
+      solver_iterations=4,  # Newton iterations (the original: 50)
+      solver_ls_iterations=8,  # line-search iterations
+      solver_cone="pyramidal",  # the original's elliptic runs far slower in MJX
+      # pyramidal contacts as soft as elliptic ones (scene.soften_as_elliptic)
+      soften_as_elliptic=True,
       naconmax=None,
       njmax=None,
   )
@@ -138,9 +141,13 @@ class SawyerEnv(mjx_env.MjxEnv):
         hand_damping=float(self._config.hand_damping),
         weld_timeconst=float(self._config.hand_weld_timeconst),
         iterations=int(self._config.solver_iterations),
-        ls_iterations=int(self._config.solver_ls_iterations))
+        ls_iterations=int(self._config.solver_ls_iterations),
+        cone=str(self._config.solver_cone))
     self._mj_model = mujoco.MjModel.from_xml_string(self._xml)
     self._mj_model.opt.timestep = self.sim_dt
+    if (self._config.soften_as_elliptic
+        and self._mj_model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL):
+      scene.soften_as_elliptic(self._mj_model)
     self._mjx_model = mjx.put_model(self._mj_model, impl=self._config.impl)
     m = self._mj_model
     self._hand_body = m.body("hand").id

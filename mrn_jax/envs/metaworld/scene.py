@@ -34,7 +34,9 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   collided (each lies inside a collider that stands for it).
   ``tests/test_metaworld_contacts.py`` checks this for every task.
 * Solver: Newton, 4 iterations, 8 line-search iterations, pyramidal cone
-  (the original: 50 iterations, tolerance 1e-10, elliptic cone).
+  with each contact as soft as under the original's elliptic cone
+  (:func:`soften_as_elliptic`; the original: 50 iterations, tolerance
+  1e-10, elliptic cone).
 
 A task adds bodies to ``<worldbody>`` and names the geom pairs that may touch.
 """
@@ -44,6 +46,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import xml.etree.ElementTree as ET
+
+import numpy as np
 
 # Where the hand body and the mocap body sit when the hand slides are at 0.
 HAND_ORIGIN = (0.0, 0.6, 0.2)
@@ -136,10 +140,39 @@ FINGER_PART_MASS = 0.0162
 MOVING_MASS = HAND_BODY_MASS + 4 * FINGER_PART_MASS
 
 
+def soften_as_elliptic(model) -> None:
+  """Sets each frictional contact pair's impedance so that its pyramidal
+  rows are as soft as an elliptic cone's normal row (in place).
+
+  MuJoCo regularises a pyramidal edge row with ``R = (1 - d) / d * w_e``,
+  where ``w_e = (1 + mu^2) w * 2 mu^2 / impratio`` for the bodies' inverse
+  weight ``w``; the row's own inverse inertia is about ``(1 + mu^2) w``, so
+  it is ``2 mu^2 / impratio`` times softer than the elliptic cone's normal
+  row (``R = (1 - d) / d * w``) at the same impedance ``d``. At the
+  fingers' friction of 2 that is 8 times: the pads then sank 9 mm into the
+  hammer's handle where the original's sink 1-2 mm, and the handle slipped
+  out of half of Meta-world's expert grasps. Dividing ``(1 - d) / d`` of
+  ``solimp``'s ``dmin`` and ``dmax`` by that factor restores the softness;
+  ``solref`` (the reference acceleration's time constant) is unchanged.
+
+  Args:
+    model: a compiled ``mujoco.MjModel`` with a pyramidal cone.
+  """
+  mu = np.asarray(model.pair_friction[:, 0], np.float64)
+  factor = 2.0 * mu * mu / float(model.opt.impratio)
+  frictional = (np.asarray(model.pair_dim) > 1) & (factor > 0)
+  for k in (0, 1):
+    d = np.asarray(model.pair_solimp[:, k], np.float64)
+    ratio = (1.0 - d) / d / np.where(frictional, factor, 1.0)
+    model.pair_solimp[:, k] = np.where(frictional,
+                                       np.minimum(1.0 / (1.0 + ratio), 0.9999),
+                                       d)
+
+
 def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 hand_damping: float = 0.0,
                 iterations: int = 4, ls_iterations: int = 8,
-                weld_timeconst: float = 0.0275) -> str:
+                weld_timeconst: float = 0.0275, cone: str = "pyramidal") -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
@@ -157,13 +190,9 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       full-speed move by 2 mm); the lag comes from ``weld_timeconst``.
     iterations: Newton solver iterations.
     ls_iterations: line-search iterations.
-    weld_timeconst: time constant (s) of the mocap-to-hand connect. The
-      original's weld has 0.02 but pulls a 7-joint arm, whose hand lags its
-      mocap further than a free hand on the same weld (full +y for 30 steps:
-      0.255 m native, 0.272 m here at 0.02). 0.0275, identified against
-      native open-loop replays of the six tasks (expert and smooth random
-      actions), puts the hand within about 6 mm of the native one after 50
-      free-space steps (``benchmarks/metaworld_reference``).
+    cone: the friction cone, ``"pyramidal"`` (the original's is elliptic,
+      which MJX runs 12-35 times slower here; :func:`soften_as_elliptic`
+      gives the pyramidal contacts the elliptic ones' softness).
 
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
@@ -176,10 +205,12 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
   armature = [float(m) - MOVING_MASS for m in hand_axis_mass]
   if min(armature) < 0:
     raise ValueError(f"hand_axis_mass must be >= {MOVING_MASS} kg per axis")
+  if cone not in ("elliptic", "pyramidal"):
+    raise ValueError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
   return f"""<mujoco model="sawyer_mjx">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0025" iterations="{iterations}"
-          ls_iterations="{ls_iterations}" solver="Newton" cone="pyramidal"
+          ls_iterations="{ls_iterations}" solver="Newton" cone="{cone}"
           jacobian="dense"/>
   <default>
     <geom contype="0" conaffinity="0" condim="3" friction="1 0.005 0.0001"/>
