@@ -174,7 +174,7 @@ def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):
   envs) and the seed axis (2 seeds): placed, then a program pinned to the
   placement and compiled ahead of time, as the run's chunk is, takes its
   own output twice, every leaf staying where the placement puts it. Their
-  env states hold zero-size arrays (no equality constraints, tendons, ...).
+  env states hold zero-size arrays (the fields of what a model lacks).
   One seed's 3 envs use one of the 2 devices, and say so."""
   import json
   subprocess.run([sys.executable, os.path.join(ROOT, "tests",
@@ -188,7 +188,7 @@ def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):
       where = f"{task}, {axis}: {got}"
       assert got["error"] is None and got["moved"] == [], where
       assert got["placement"] == f"{what} over 2 of 2 devices (cpu)", where
-      assert got["steps"] == 2 and got["zero_size"] >= 20, where
+      assert got["steps"] == 2 and got["zero_size"] >= 10, where
       assert got["env_state_split"] and got["idle"] is None, where
       assert got["critic_split"] == (axis == "seeds"), where
   uneven = found["uneven"]

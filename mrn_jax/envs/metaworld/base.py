@@ -89,6 +89,7 @@ def default_config() -> config_dict.ConfigDict:
       hand_damping=0.0,
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
       arm_load=scene.ARM_LOAD,  # N down on the hand: the arm's weight
+      arm_reach=True,  # the hand stops where the arm's reach ends (scene.ARM_REACH_*)
       solver_iterations=4,  # Newton iterations (the original: 50)
       solver_ls_iterations=8,  # line-search iterations
       solver_cone="pyramidal",  # the original's elliptic runs far slower in MJX
@@ -142,7 +143,9 @@ class SawyerEnv(mjx_env.MjxEnv):
         weld_timeconst=float(self._config.hand_weld_timeconst),
         iterations=int(self._config.solver_iterations),
         ls_iterations=int(self._config.solver_ls_iterations),
-        cone=str(self._config.solver_cone))
+        cone=str(self._config.solver_cone),
+        reach_timeconst=(scene.ARM_REACH_TIMECONST if self._config.arm_reach
+                         else None))
     self._mj_model = mujoco.MjModel.from_xml_string(self._xml)
     self._mj_model.opt.timestep = self.sim_dt
     if (self._config.soften_as_elliptic

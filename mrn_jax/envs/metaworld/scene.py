@@ -134,6 +134,23 @@ def _vec(v) -> str:
 # the same 4 mm.
 ARM_LOAD = 28.0
 
+# The arm's reach. The original's hand hangs on a 7-joint arm whose shoulder
+# (right_j1) meets its joint limit when the hand goes far out along y, and
+# lower down sooner: over the sweep-into hole the native tcp stops at
+# z ~ 0.067 while its mocap is at the floor of 0.05, 3.8 cm behind it in y.
+# Fitted to the native tcp under a mocap walked to 875 points (x -0.3..0.3,
+# y 0.4..1.0, z 0.05..0.3, contacts off): a sphere about ARM_REACH_CENTER of
+# radius ARM_REACH_RADIUS, beyond which the tcp goes 1 / (1 + 1.89) of the
+# way to its mocap (median error 0.3 cm where the reach binds, 8-13 cm
+# without it). A spatial tendon from the centre to the hand, limited to
+# the radius, stands for it (compose_xml's reach_timeconst sets how much
+# it gives: ARM_REACH_TIMECONST matches that 1 / (1 + 1.89) best, median
+# error 0.26 cm where the reach binds, against 0.50 at 0.02 and 0.63 at
+# 0.016).
+ARM_REACH_CENTER = (0.0, -0.0186, 0.5300)
+ARM_REACH_RADIUS = 0.9688
+ARM_REACH_TIMECONST = 0.018
+
 # Mass of the hand body and of the four finger parts (claws, pads).
 HAND_BODY_MASS = 0.05
 FINGER_PART_MASS = 0.0162
@@ -172,7 +189,8 @@ def soften_as_elliptic(model) -> None:
 def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 hand_damping: float = 0.0,
                 iterations: int = 4, ls_iterations: int = 8,
-                weld_timeconst: float = 0.0275, cone: str = "pyramidal") -> str:
+                weld_timeconst: float = 0.0275, cone: str = "pyramidal",
+                reach_timeconst: float | None = None) -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
@@ -193,6 +211,10 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     cone: the friction cone, ``"pyramidal"`` (the original's is elliptic,
       which MJX runs 12-35 times slower here; :func:`soften_as_elliptic`
       gives the pyramidal contacts the elliptic ones' softness).
+    reach_timeconst: ``solreflimit`` time constant (s) of the arm's reach,
+      a spatial tendon from ``ARM_REACH_CENTER`` to the hand limited to
+      ``ARM_REACH_RADIUS``; ``None`` leaves it out (a hand that reaches
+      anywhere its mocap goes).
 
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
@@ -207,6 +229,18 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     raise ValueError(f"hand_axis_mass must be >= {MOVING_MASS} kg per axis")
   if cone not in ("elliptic", "pyramidal"):
     raise ValueError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
+  reach_site, reach_xml = "", ""
+  if reach_timeconst is not None:
+    reach_site = (f'<site name="arm_shoulder" pos="{_vec(ARM_REACH_CENTER)}" '
+                  'size="0.01" rgba="0 0 0 0"/>')
+    reach_xml = f"""<tendon>
+    <spatial name="arm_reach" limited="true"
+             range="0 {float(ARM_REACH_RADIUS):.10g}"
+             solreflimit="{float(reach_timeconst):.10g} 1">
+      <site site="arm_shoulder"/>
+      <site site="hand_reach"/>
+    </spatial>
+  </tendon>"""
   return f"""<mujoco model="sawyer_mjx">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0025" iterations="{iterations}"
@@ -223,6 +257,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
           rgba="0.55 0.4 0.3 1"/>
     <geom name="table_body" type="box" pos="0 0.6 -0.46" size="0.7 0.4 0.459"
           rgba="0.5 0.35 0.25 1"/>
+    {reach_site}
     <body name="mocap" mocap="true" pos="{origin}" quat="{quat}">
       <site name="mocap" size="0.01" rgba="0 0.5 0.5 0"/>
     </body>
@@ -238,6 +273,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
+      <site name="hand_reach" size="0.005" rgba="1 1 1 0"/>
       <body name="rightclaw" pos="0 -0.05 0">
         <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
                armature="100" damping="1000"/>
@@ -275,6 +311,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     <connect body1="mocap" body2="hand" anchor="0 0 0"
              solref="{float(weld_timeconst):.10g} 1"/>
   </equality>
+  {reach_xml}
   <actuator>
     <position name="r_close" joint="r_close" kp="400" ctrlrange="-1 1"/>
     <position name="l_close" joint="l_close" kp="400" ctrlrange="-1 1"/>
