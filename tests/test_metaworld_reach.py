@@ -6,16 +6,16 @@ sweep-into hole the native tcp stays 2 cm higher). Native MuJoCo on the
 composed scene, contacts off; no compile.
 """
 
-import mujoco
 import numpy as np
 import pytest
 
-from mrn_jax.envs.metaworld import TASKS, base, scene
+from mrn_jax.envs.metaworld import TASKS, base, fidelity, scene
 
-# Native tcp (metaworld 3.1.1, every contact off) after its mocap walks from
-# the hand's start to the point at 1 cm per env step and holds there, 200
-# env steps in all: mocap point -> tcp, and how near ours must come (m; the
-# sphere fits the arm least well high up, where the tasks seldom go).
+# Native tcp (metaworld 3.1.1, every contact off; `native.py reach`) after its
+# mocap walks from the hand's start to the point at 1 cm per env step and
+# holds there, 200 env steps in all: mocap point -> tcp, and how near ours
+# must come (m; the sphere fits the arm least well high up, where the tasks
+# seldom go).
 NATIVE_REACH = (
     ((0.0, 0.7, 0.1), (0.0, 0.7008, 0.0958), 0.006),  # inside the reach
     ((0.0, 0.9, 0.05), (0.0, 0.8616, 0.0680), 0.006),
@@ -26,35 +26,16 @@ NATIVE_REACH = (
 )
 
 
-def _scene(reach_timeconst):
-  xml = scene.compose_xml(scene.TaskModel(worldbody="", contact_pairs=()),
-                          reach_timeconst=reach_timeconst)
-  model = mujoco.MjModel.from_xml_string(xml)
-  model.opt.timestep = 0.0025
-  return model
-
-
-def _tcp_after_walk(model, point):
-  data = mujoco.MjData(model)
-  data.qfrc_applied[2] = -scene.ARM_LOAD
-  pos, point = np.asarray(scene.HAND_ORIGIN, float), np.asarray(point, float)
-  for _ in range(200):
-    pos = pos + np.clip(point - pos, -0.01, 0.01)
-    data.mocap_pos[0] = pos
-    mujoco.mj_step(model, data, nstep=5)
-  return (data.body("rightpad").xpos + data.body("leftpad").xpos) / 2
-
-
 @pytest.mark.parametrize("point,native,tolerance", NATIVE_REACH)
 def test_the_hand_stops_where_the_native_arm_does(point, native, tolerance):
-  tcp = _tcp_after_walk(_scene(scene.ARM_REACH_TIMECONST), point)
+  tcp = fidelity.tcp_after_mocap_walk(fidelity.reach_scene(), point)
   assert np.linalg.norm(tcp - np.asarray(native)) < tolerance, (tcp, native)
 
 
 def test_without_the_reach_the_hand_goes_past_the_native_arm():
   """The check above can fail: a hand with no reach misses by centimetres."""
-  model = _scene(None)
-  misses = [np.linalg.norm(_tcp_after_walk(model, p) - np.asarray(n))
+  model = fidelity.reach_scene(None)
+  misses = [np.linalg.norm(fidelity.tcp_after_mocap_walk(model, p) - n)
             for p, n, _ in NATIVE_REACH[1:]]
   assert min(misses) > 0.02, misses
 

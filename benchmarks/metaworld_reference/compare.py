@@ -16,6 +16,9 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
   python benchmarks/metaworld_reference/compare.py settle [--tasks ...]
       The hand after the reset, under zero hand actions: the tcp's offset
       from the mocap (mm) at steps 0 to 40 on each side.
+  python benchmarks/metaworld_reference/compare.py reach
+      The arm's reach: the tcp after the mocap walks out to 875 points,
+      contacts off, ours (with and without the reach) against native.
   python benchmarks/metaworld_reference/compare.py transfer --task T --workdir RUN
       (c) the deterministic SAC policy of a run's last checkpoint on 50
       matched resets, goal hidden, on ours and on native.
@@ -259,6 +262,43 @@ def print_settle(rows):
       print(f"| {r['task']} | {side} | " + " | ".join(cells) + " |")
 
 
+# ----- the arm's reach ------------------------------------------------------
+def reach_table(venv):
+  """Our tcp against the native one under the same mocap walks (contacts
+  off), with and without the arm's reach; errors in cm, over every point
+  and over those where the native arm holds its tcp 5 mm or more off the
+  mocap's free path (4 mm below it)."""
+  from mrn_jax.envs.metaworld import fidelity, scene  # pylint: disable=import-outside-toplevel
+  with tempfile.TemporaryDirectory() as tmp:
+    path = os.path.join(tmp, "reach.npz")
+    run_native(venv, "reach", path)
+    native = np.load(path)
+    points, native_tcp = native["points"], native["tcp"]
+  free = points + np.array([0.0, 0.0, -0.004])
+  binds = np.linalg.norm(native_tcp - free, axis=1) > 0.005
+  rows = []
+  for name, timeconst in (("no reach", None),
+                          ("reach", scene.ARM_REACH_TIMECONST)):
+    model = fidelity.reach_scene(timeconst)
+    ours = np.array([fidelity.tcp_after_mocap_walk(model, p) for p in points])
+    err = np.linalg.norm(ours - native_tcp, axis=1) * 100
+    for where, sel in (("all", np.ones_like(binds)), ("where it binds", binds)):
+      rows.append({"model": name, "points": where, "count": int(sel.sum()),
+                   "median_cm": float(np.median(err[sel])),
+                   "p95_cm": float(np.percentile(err[sel], 95)),
+                   "max_cm": float(err[sel].max())})
+  return rows
+
+
+def print_reach(rows):
+  print("| ours | points | count | tcp error median | p95 | max |")
+  print("|---|---|---|---|---|---|")
+  for r in rows:
+    print(f"| {r['model']} | {r['points']} | {r['count']} | "
+          f"{r['median_cm']:.2f} cm | {r['p95_cm']:.2f} cm | "
+          f"{r['max_cm']:.2f} cm |")
+
+
 # ----- (c) transfer of a learned policy -------------------------------------
 def transfer_table(task, workdirs, venv, resets, seed, seed_index=0,
                    step=None):
@@ -349,7 +389,7 @@ def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("command",
                       choices=("replay", "experts", "speed", "settle",
-                               "transfer", "sensitivity"))
+                               "reach", "transfer", "sensitivity"))
   parser.add_argument("--tasks", nargs="+", default=list(TASKS))
   parser.add_argument("--task", help="transfer: the task of the runs")
   parser.add_argument("--workdir", nargs="+", default=[],
@@ -381,6 +421,9 @@ def main(argv=None):
   elif args.command == "settle":
     rows = settle_table(args.tasks, args.venv)
     print_settle(rows)
+  elif args.command == "reach":
+    rows = reach_table(args.venv)
+    print_reach(rows)
   else:
     if args.task not in TASKS or not args.workdir:
       parser.error(f"{args.command} needs --task (one of the six) and "

@@ -25,6 +25,10 @@ Commands:
   settle TASK OUT.npz [--steps N]
       After the reset, N steps of zero hand actions (gripper open): the tcp's
       offset from the mocap at steps 0..N, (N + 1, 3), in metres.
+  reach OUT.npz
+      The arm's reach: every contact off, the mocap walked from the hand's
+      start at 1 cm per env step to each point of ``REACH_GRID`` and held
+      (``REACH_WALK_STEPS`` env steps in all); the points and the tcp there.
   transfer TASK POLICY.npz OUT.npz --vectors V.npy [--reset_steps N]
       [--weld_timeconst T]
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
@@ -40,6 +44,7 @@ import argparse
 import sys
 import warnings
 
+import mujoco
 import numpy as np
 
 import framing
@@ -159,7 +164,6 @@ class _Policy:
 def perturb(env, reset_steps=None, weld_timeconst=None):
   """Changes the native task: the hand reset's iterations, the weld's
   time constant (the mocap weld is the model's one weld constraint)."""
-  import mujoco  # pylint: disable=import-outside-toplevel
   if reset_steps is not None:
     reset_hand = env._reset_hand  # pylint: disable=protected-access
     env._reset_hand = lambda steps=50: reset_hand(steps=reset_steps)  # pylint: disable=protected-access
@@ -207,6 +211,35 @@ def speed(task, steps):
   print(f"{steps / elapsed:.1f}")
 
 
+# The reach grid (x, y, z): the mocap's range in y, its floor and the tasks'
+# heights in z, both sides of the hand's start in x.
+REACH_GRID = (np.linspace(-0.3, 0.3, 5), np.linspace(0.4, 1.0, 25),
+              np.array([0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]))
+REACH_WALK_STEPS = 200
+
+
+def reach(out):
+  env = make_env("sweep-into")  # any task: its objects do not collide here
+  env.reset()
+  model, data = env.model, env.data
+  model.geom_contype[:] = 0
+  model.geom_conaffinity[:] = 0
+  start_qpos = data.qpos.copy()
+  start = data.mocap_pos[0].copy()
+  points = np.stack(np.meshgrid(*REACH_GRID, indexing="ij"), -1).reshape(-1, 3)
+  tcps = []
+  for point in points:
+    data.qpos[:], data.qvel[:] = start_qpos, 0.0
+    pos = start.copy()
+    for _ in range(REACH_WALK_STEPS):
+      pos = pos + np.clip(point - pos, -0.01, 0.01)
+      data.mocap_pos[0] = pos
+      mujoco.mj_step(model, data, nstep=env.frame_skip)
+    tcps.append((data.body("rightpad").xpos + data.body("leftpad").xpos) / 2)
+  np.savez(out, points=points, tcp=np.asarray(tcps))
+  print(f"reach: {len(points)} points -> {out}")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="command", required=True)
@@ -230,6 +263,8 @@ def main(argv=None):
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("out")
   p.add_argument("--steps", type=int, default=60)
+  p = sub.add_parser("reach")
+  p.add_argument("out")
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -248,6 +283,8 @@ def main(argv=None):
     speed(args.task, args.steps)
   elif args.command == "settle":
     settle(args.task, args.out, args.steps)
+  elif args.command == "reach":
+    reach(args.out)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors),
              args.reset_steps, args.weld_timeconst)

@@ -11,6 +11,8 @@ trajectory: ``*_frames`` (R, T + 1, 18) = obs[0:18] at steps 0..T,
 task; :func:`errors` compares the two: the hand (obs[0:3]), the gripper
 opening (obs[3]) and each object position slot the task reports (obs[4:7],
 and obs[11:14] where the task has a second object) at given steps.
+:func:`tcp_after_mocap_walk` is the arm's-reach check: where the hand ends
+under a mocap walked out to a point (``native.py reach`` on the original).
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
-from mrn_jax.envs.metaworld import TASKS, base
+from mrn_jax.envs.metaworld import TASKS, base, scene
 
 # Object position slots of the 18-dim frame, per task (a second object only
 # where the task reports one: hammer's nail).
@@ -83,3 +86,32 @@ def errors(task: str, native_frames, our_frames, steps=(10, 50, 200)) -> dict:
               "gripper": np.abs(a[:, 3] - b[:, 3]),
               "object": np.max(objects, axis=0)}
   return out
+
+
+# The reach check: the mocap walked from the hand's start at 1 cm per env
+# step to a point and held there, this many env steps in all (as
+# ``native.py reach`` walks the original's).
+REACH_WALK_STEPS = 200
+
+
+def reach_scene(reach_timeconst=scene.ARM_REACH_TIMECONST):
+  """Our hand alone (no objects, no contacts) as a ``mujoco.MjModel``;
+  ``reach_timeconst=None`` leaves the arm's reach out."""
+  xml = scene.compose_xml(scene.TaskModel(worldbody="", contact_pairs=()),
+                          reach_timeconst=reach_timeconst)
+  model = mujoco.MjModel.from_xml_string(xml)
+  model.opt.timestep = 0.0025
+  return model
+
+
+def tcp_after_mocap_walk(model, point) -> np.ndarray:
+  """Where our tcp (the pads' midpoint) ends after the mocap walk to
+  ``point``, with the arm's load on the hand (native MuJoCo, 5 substeps)."""
+  data = mujoco.MjData(model)
+  data.qfrc_applied[2] = -scene.ARM_LOAD
+  pos, point = np.asarray(scene.HAND_ORIGIN, float), np.asarray(point, float)
+  for _ in range(REACH_WALK_STEPS):
+    pos = pos + np.clip(point - pos, -0.01, 0.01)
+    data.mocap_pos[0] = pos
+    mujoco.mj_step(model, data, nstep=5)
+  return (data.body("rightpad").xpos + data.body("leftpad").xpos) / 2
