@@ -272,3 +272,19 @@ def test_every_task_softens_its_pyramidal_contacts():
     assert frictional.any(), task
     assert np.all(soft.pair_solimp[frictional, 0]
                   > plain.pair_solimp[frictional, 0]), task
+
+
+def test_the_nail_stops_where_its_head_meets_the_block():
+  """Struck and pushed, the nail goes no further than its range (0.1): its
+  head meets the block's face, as the original's does. With only the soft
+  joint limit a 50 N push drove it 1.1 cm past (and Meta-world's expert's
+  hammer 1.8 cm)."""
+  model = _model("hammer")
+  data = mujoco.MjData(model)
+  joint = model.joint("NailSlideJoint")
+  qadr, dadr = model.jnt_qposadr[joint.id], model.jnt_dofadr[joint.id]
+  data.qpos[qadr], data.qvel[dadr] = 0.09, 0.8  # as struck by the expert
+  for _ in range(400):
+    data.qfrc_applied[dadr] = 50.0
+    mujoco.mj_step(model, data)
+  assert data.qpos[qadr] < 0.103, data.qpos[qadr]

@@ -130,7 +130,10 @@ _HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
                 'solref="0.01 1" solimp="0.99 0.99 0.01"')
 # Every hand collider meets every hammer part, the nail and the block, from
 # every side; the hammer's handle and both head discs meet the block, and
-# both discs the nail head.
+# both discs the nail head. The nail head meets the block's face, which
+# stops the nail at the end of its range (the original's nail-head cylinder
+# collides with the block; its shaft runs in the block's slot, which the
+# one-box block here leaves out, so the shaft meets nothing but the hand).
 _HAMMER_PARTS = ("HammerHandle", "HammerHead", "HammerHeadBack",
                  "HammerHeadRound")
 _PAIRS = (
@@ -143,7 +146,8 @@ _PAIRS = (
     tuple((part, target, _HAMMER_NAIL)
           for part in ("HammerHead", "HammerHeadBack")
           for target in ("nail_head", "block")) +
-    (("HammerHandle", "block", _HAMMER_NAIL),) +
+    (("HammerHandle", "block", _HAMMER_NAIL),
+     ("nail_head", "block", _HAMMER_NAIL)) +
     scene.PAD_TABLE_PAIRS)
 
 
