@@ -271,7 +271,7 @@ def reach_table(venv):
   from mrn_jax.envs.metaworld import fidelity, scene  # pylint: disable=import-outside-toplevel
   with tempfile.TemporaryDirectory() as tmp:
     path = os.path.join(tmp, "reach.npz")
-    run_native(venv, "reach", path)
+    run_native(venv, "reach", path, "--steps", str(fidelity.REACH_WALK_STEPS))
     native = np.load(path)
     points, native_tcp = native["points"], native["tcp"]
   free = points + np.array([0.0, 0.0, -0.004])

@@ -25,10 +25,10 @@ Commands:
   settle TASK OUT.npz [--steps N]
       After the reset, N steps of zero hand actions (gripper open): the tcp's
       offset from the mocap at steps 0..N, (N + 1, 3), in metres.
-  reach OUT.npz
+  reach OUT.npz --steps N
       The arm's reach: every contact off, the mocap walked from the hand's
       start at 1 cm per env step to each point of ``REACH_GRID`` and held
-      (``REACH_WALK_STEPS`` env steps in all); the points and the tcp there.
+      (N env steps in all); the points and the tcp there.
   transfer TASK POLICY.npz OUT.npz --vectors V.npy [--reset_steps N]
       [--weld_timeconst T]
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
@@ -215,10 +215,9 @@ def speed(task, steps):
 # heights in z, both sides of the hand's start in x.
 REACH_GRID = (np.linspace(-0.3, 0.3, 5), np.linspace(0.4, 1.0, 25),
               np.array([0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]))
-REACH_WALK_STEPS = 200
 
 
-def reach(out):
+def reach(out, steps):
   env = make_env("sweep-into")  # any task: its objects do not collide here
   env.reset()
   model, data = env.model, env.data
@@ -231,7 +230,7 @@ def reach(out):
   for point in points:
     data.qpos[:], data.qvel[:] = start_qpos, 0.0
     pos = start.copy()
-    for _ in range(REACH_WALK_STEPS):
+    for _ in range(steps):
       pos = pos + np.clip(point - pos, -0.01, 0.01)
       data.mocap_pos[0] = pos
       mujoco.mj_step(model, data, nstep=env.frame_skip)
@@ -265,6 +264,7 @@ def main(argv=None):
   p.add_argument("--steps", type=int, default=60)
   p = sub.add_parser("reach")
   p.add_argument("out")
+  p.add_argument("--steps", type=int, required=True)
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -284,7 +284,7 @@ def main(argv=None):
   elif args.command == "settle":
     settle(args.task, args.out, args.steps)
   elif args.command == "reach":
-    reach(args.out)
+    reach(args.out, args.steps)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors),
              args.reset_steps, args.weld_timeconst)

@@ -89,8 +89,8 @@ def errors(task: str, native_frames, our_frames, steps=(10, 50, 200)) -> dict:
 
 
 # The reach check: the mocap walked from the hand's start at 1 cm per env
-# step to a point and held there, this many env steps in all (as
-# ``native.py reach`` walks the original's).
+# step to a point and held there, this many env steps in all (``compare.py
+# reach`` has ``native.py reach`` walk the original's as long).
 REACH_WALK_STEPS = 200
 
 
@@ -99,19 +99,20 @@ def reach_scene(reach_timeconst=scene.ARM_REACH_TIMECONST):
   ``reach_timeconst=None`` leaves the arm's reach out."""
   xml = scene.compose_xml(scene.TaskModel(worldbody="", contact_pairs=()),
                           reach_timeconst=reach_timeconst)
-  model = mujoco.MjModel.from_xml_string(xml)
-  model.opt.timestep = 0.0025
-  return model
+  return mujoco.MjModel.from_xml_string(xml)  # its timestep: the env's sim_dt
 
 
 def tcp_after_mocap_walk(model, point) -> np.ndarray:
   """Where our tcp (the pads' midpoint) ends after the mocap walk to
-  ``point``, with the arm's load on the hand (native MuJoCo, 5 substeps)."""
+  ``point``, with the arm's load on the hand (native MuJoCo, an env step's
+  substeps each step)."""
+  config = base.default_config()
+  substeps = round(config.ctrl_dt / config.sim_dt)
   data = mujoco.MjData(model)
   data.qfrc_applied[2] = -scene.ARM_LOAD
   pos, point = np.asarray(scene.HAND_ORIGIN, float), np.asarray(point, float)
   for _ in range(REACH_WALK_STEPS):
     pos = pos + np.clip(point - pos, -0.01, 0.01)
     data.mocap_pos[0] = pos
-    mujoco.mj_step(model, data, nstep=5)
+    mujoco.mj_step(model, data, nstep=substeps)
   return (data.body("rightpad").xpos + data.body("leftpad").xpos) / 2
