@@ -33,6 +33,7 @@ Each command prints a markdown table and writes it as JSON (``--out``).
 from __future__ import annotations
 
 import argparse
+import ast
 import functools
 import json
 import os
@@ -69,6 +70,22 @@ def run_native(venv, *args):
   subprocess.run([native_python(venv), NATIVE, *args], check=True)
 
 
+# Fields of our tasks' config that every table's "ours" side takes
+# (``--ours FIELD=VALUE``, e.g. ``--ours hand=arm``).
+OUR_OVERRIDES: tuple = ()
+
+
+def parse_override(text: str):
+  """``FIELD=VALUE`` -> (field, value); VALUE a Python literal or a string."""
+  field, sep, value = text.partition("=")
+  if not sep or not field:
+    raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+  try:
+    return field, ast.literal_eval(value)
+  except (ValueError, SyntaxError):
+    return field, value
+
+
 # ----- (a) open-loop replay ------------------------------------------------
 def replay_table(tasks, recordings, steps=(10, 50, 200)):
   from mrn_jax.envs.metaworld import fidelity  # pylint: disable=import-outside-toplevel
@@ -76,7 +93,8 @@ def replay_table(tasks, recordings, steps=(10, 50, 200)):
   for task in tasks:
     rec = np.load(os.path.join(recordings, f"{task}.npz"))
     for kind in fidelity.ACTION_KINDS:
-      ours = fidelity.replay(task, rec["task_vectors"], rec[f"{kind}_actions"])
+      ours = fidelity.replay(task, rec["task_vectors"], rec[f"{kind}_actions"],
+                             OUR_OVERRIDES)
       err = fidelity.errors(task, rec[f"{kind}_frames"], ours["frames"], steps)
       native_return = rec[f"{kind}_reward"].sum(axis=1)
       our_return = ours["reward"].sum(axis=1)
@@ -113,7 +131,7 @@ def _our_env(task, goal_observable, overrides=()):
   from mrn_jax.envs.metaworld import TASKS as ENVS, base  # pylint: disable=import-outside-toplevel
   config = base.default_config()
   config.goal_observable = goal_observable
-  for field, value in overrides:
+  for field, value in OUR_OVERRIDES + tuple(overrides):
     config[field] = value
   env = ENVS[task](config)
   return env, jax.jit(jax.vmap(env.reset_to_task)), jax.jit(jax.vmap(env.step))
@@ -404,7 +422,13 @@ def main(argv=None):
   parser.add_argument("--resets", type=int, default=50)
   parser.add_argument("--seed", type=int, default=1)
   parser.add_argument("--out", help="write the rows as JSON here")
+  parser.add_argument("--ours", type=parse_override, action="append",
+                      default=[], metavar="FIELD=VALUE",
+                      help="a field of our tasks' config, for every table "
+                      "(e.g. --ours hand=arm); repeatable")
   args = parser.parse_args(argv)
+  global OUR_OVERRIDES  # pylint: disable=global-statement
+  OUR_OVERRIDES = tuple(args.ours)
   bad = [t for t in args.tasks if t not in TASKS]
   if bad:
     parser.error(f"unknown task(s) {bad}; choose from {list(TASKS)}")

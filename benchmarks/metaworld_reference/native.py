@@ -29,6 +29,12 @@ Commands:
       The arm's reach: every contact off, the mocap walked from the hand's
       start at 1 cm per env step to each point of ``REACH_GRID`` and held
       (N env steps in all); the points and the tcp there.
+  arm [TASK]
+      The Sawyer arm's kinematic chain from the compiled model, as the rows
+      of ``mrn_jax/envs/metaworld/arm.py``'s ``ARM_BODIES``: every body from
+      the arm's base down to ``hand`` and every side body of 1 g or more
+      (the gripper below ``hand`` is ours),
+      with pose, inertia and joint (axis z, range, damping, armature).
   transfer TASK POLICY.npz OUT.npz --vectors V.npy [--reset_steps N]
       [--weld_timeconst T]
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
@@ -239,6 +245,32 @@ def reach(out, steps):
   print(f"reach: {len(points)} points -> {out}")
 
 
+def arm(task):
+  model = make_env(task).model
+  chain, body = [], model.body("hand").id
+  while body != model.body("base").id:
+    chain.append(body)
+    body = model.body_parentid[body]
+  chain = chain[::-1]
+  rows = [b for b in range(model.nbody) if b in chain or (
+      model.body_parentid[b] in chain[:-1] and model.body_mass[b] >= 1e-3)]
+  fmt = lambda v: "(" + ", ".join(f"{x:.9g}" for x in v) + ")"
+  for b in rows:
+    row = [repr(model.body(b).name), repr(model.body(model.body_parentid[b]).name),
+           fmt(model.body_pos[b]), fmt(model.body_quat[b]),
+           f"{model.body_mass[b]:.9g}", fmt(model.body_ipos[b]),
+           fmt(model.body_iquat[b]), fmt(model.body_inertia[b])]
+    if model.body_jntnum[b]:
+      j = model.body_jntadr[b]
+      dof = model.jnt_dofadr[j]
+      assert tuple(model.jnt_axis[j]) == (0, 0, 1) and not model.jnt_pos[j].any()
+      row += [repr(model.joint(j).name), fmt(model.jnt_range[j]),
+              f"{model.dof_damping[dof]:.9g}", f"{model.dof_armature[dof]:.9g}"]
+    else:
+      row += ["None"] * 4
+    print("    (" + ", ".join(row) + "),")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="command", required=True)
@@ -265,6 +297,9 @@ def main(argv=None):
   p = sub.add_parser("reach")
   p.add_argument("out")
   p.add_argument("--steps", type=int, required=True)
+  p = sub.add_parser("arm")
+  p.add_argument("task", nargs="?", default="button-press",
+                 choices=sorted(EXPERTS))
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -285,6 +320,8 @@ def main(argv=None):
     settle(args.task, args.out, args.steps)
   elif args.command == "reach":
     reach(args.out, args.steps)
+  elif args.command == "arm":
+    arm(args.task)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors),
              args.reset_steps, args.weld_timeconst)

@@ -58,7 +58,7 @@ from mujoco import mjx
 from mujoco_playground._src import mjx_env
 
 from mrn_jax.envs import registry
-from mrn_jax.envs.metaworld import scene
+from mrn_jax.envs.metaworld import arm, scene
 
 ACTION_SCALE = 1.0 / 100.0
 MOCAP_LOW = (-0.5, 0.40, 0.05)
@@ -85,6 +85,10 @@ def default_config() -> config_dict.ConfigDict:
       # once with native MuJoCo at construction (no compile or run cost);
       # "simulate": run them in MJX at every reset (a lax.scan).
       hand_reset="precomputed",
+      # "free": the hand on three slides, the arm stood in for by the next
+      # four fields; "arm": the original's 7-joint arm carries the hand
+      # (scene.compose_xml, mrn_jax/envs/metaworld/arm.py)
+      hand="free",
       hand_axis_mass=(0.2, 0.2, 2.3),
       hand_damping=0.0,
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
@@ -145,7 +149,8 @@ class SawyerEnv(mjx_env.MjxEnv):
         ls_iterations=int(self._config.solver_ls_iterations),
         cone=str(self._config.solver_cone),
         reach_timeconst=(scene.ARM_REACH_TIMECONST if self._config.arm_reach
-                         else None))
+                         else None),
+        hand=str(self._config.hand))
     self._mj_model = mujoco.MjModel.from_xml_string(self._xml)
     self._mj_model.opt.timestep = self.sim_dt
     if (self._config.soften_as_elliptic
@@ -158,17 +163,15 @@ class SawyerEnv(mjx_env.MjxEnv):
     self._leftclaw_body = m.body("leftclaw").id
     self._right_ee_site = m.site("rightEndEffector").id
     self._left_ee_site = m.site("leftEndEffector").id
-    hand_qadr = [m.jnt_qposadr[m.joint(n).id] for n in ("hand_x", "hand_y",
-                                                        "hand_z")]
-    if hand_qadr != [0, 1, 2]:
-      raise ValueError("the hand slides must be the first three joints")
     self._movable_body = (None if self.MOVABLE_BODY is None
                           else m.body(self.MOVABLE_BODY).id)
     self._obs_low, self._obs_high = self._observation_bounds()
-    self._hand_dofs = [m.jnt_dofadr[m.joint(n).id] for n in (
-        "hand_x", "hand_y", "hand_z", "r_close", "l_close")]
-    self._hand_qpos = [m.jnt_qposadr[m.joint(n).id] for n in (
-        "hand_x", "hand_y", "hand_z", "r_close", "l_close")]
+    joints = (arm.ARM_JOINTS if self._config.hand == "arm"
+              else ("hand_x", "hand_y", "hand_z")) + ("r_close", "l_close")
+    self._hand_dofs = [int(m.jnt_dofadr[m.joint(n).id]) for n in joints]
+    self._hand_qpos = [int(m.jnt_qposadr[m.joint(n).id]) for n in joints]
+    if self._hand_qpos != list(range(len(joints))):
+      raise ValueError("the hand's joints must be the first ones")
     self._settled_hand = self._settle_hand_natively()
 
   # ----- task hooks -------------------------------------------------------
@@ -304,14 +307,23 @@ class SawyerEnv(mjx_env.MjxEnv):
   def arm_load_qfrc(self) -> jax.Array:
     """``qfrc_applied``: the arm's weight (``arm_load``) down the hand_z slide.
 
-    It stays in ``data`` through every step (nothing else writes it).
+    It stays in ``data`` through every step (nothing else writes it). With
+    ``hand = "arm"`` it is zero: gravity pulls the arm itself.
     """
     qfrc = jnp.zeros(self._mj_model.nv, jnp.float32)
+    if self._config.hand == "arm":
+      return qfrc
     return qfrc.at[2].set(-float(self._config.arm_load))
 
   def _initial_hand_qpos(self):
-    """qpos0 with the hand slides at ``HAND_INIT_POS``."""
+    """qpos0 with the hand slides at ``HAND_INIT_POS`` (the arm: qpos0).
+
+    The original's reset starts from ``mj_resetData``'s qpos0, where every
+    arm joint is at 0, and its mocap drags the arm to ``HAND_INIT_POS``.
+    """
     qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+    if self._config.hand == "arm":
+      return qpos
     offset = jnp.asarray(self.HAND_INIT_POS) - jnp.asarray(scene.HAND_ORIGIN)
     return qpos.at[:3].set(offset)
 

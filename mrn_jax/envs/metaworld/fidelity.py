@@ -34,8 +34,11 @@ ACTION_KINDS = ("expert", "random")
 
 
 @functools.lru_cache(maxsize=None)
-def _replayer(task: str):
-  env = TASKS[task](base.default_config())
+def _replayer(task: str, overrides=()):
+  config = base.default_config()
+  for field, value in overrides:
+    config[field] = value
+  env = TASKS[task](config)
 
   @jax.jit
   def run(task_vectors, actions):
@@ -57,13 +60,16 @@ def _replayer(task: str):
   return run
 
 
-def replay(task: str, task_vectors, actions) -> dict[str, np.ndarray]:
+def replay(task: str, task_vectors, actions,
+           overrides=()) -> dict[str, np.ndarray]:
   """Our task's trajectory under open-loop ``actions`` (R, T, 4).
+
+  ``overrides``: ((field, value), ...) of the task's config.
 
   Returns ``frames`` (R, T + 1, 18), ``reward`` and ``success`` (R, T + 1),
   laid out as a recording's.
   """
-  frames, reward, success = _replayer(task)(
+  frames, reward, success = _replayer(task, tuple(overrides))(
       jnp.asarray(task_vectors, jnp.float32), jnp.asarray(actions, jnp.float32))
   return {"frames": np.asarray(frames), "reward": np.asarray(reward),
           "success": np.asarray(success)}

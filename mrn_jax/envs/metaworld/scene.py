@@ -49,6 +49,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from mrn_jax.envs.metaworld import arm
+
 # Where the hand body and the mocap body sit when the hand slides are at 0.
 HAND_ORIGIN = (0.0, 0.6, 0.2)
 # Orientation of hand and mocap: Meta-world's mocap_quat (1, 0, 1, 0), unit.
@@ -190,7 +192,8 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 hand_damping: float = 0.0,
                 iterations: int = 4, ls_iterations: int = 8,
                 weld_timeconst: float = 0.0275, cone: str = "pyramidal",
-                reach_timeconst: float | None = None) -> str:
+                reach_timeconst: float | None = None,
+                hand: str = "free") -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
@@ -215,6 +218,11 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       a spatial tendon from ``ARM_REACH_CENTER`` to the hand limited to
       ``ARM_REACH_RADIUS``; ``None`` leaves it out (a hand that reaches
       anywhere its mocap goes).
+    hand: ``"free"``, the hand on three slides (above; ``hand_axis_mass``,
+      ``hand_damping``, ``weld_timeconst`` and ``reach_timeconst`` stand in
+      for the arm), or ``"arm"``, the hand at the end of the original's
+      7-joint arm (:mod:`arm`) on the original's weld (time constant 0.02 s,
+      torquescale 5); those four arguments are then unused.
 
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
@@ -229,8 +237,10 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     raise ValueError(f"hand_axis_mass must be >= {MOVING_MASS} kg per axis")
   if cone not in ("elliptic", "pyramidal"):
     raise ValueError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
+  if hand not in ("free", "arm"):
+    raise ValueError(f"hand must be 'free' or 'arm', got {hand!r}")
   reach_site, reach_xml = "", ""
-  if reach_timeconst is not None:
+  if reach_timeconst is not None and hand == "free":
     reach_site = (f'<site name="arm_shoulder" pos="{_vec(ARM_REACH_CENTER)}" '
                   'size="0.01" rgba="0 0 0 0"/>')
     reach_xml = f"""<tendon>
@@ -241,6 +251,29 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
       <site site="hand_reach"/>
     </spatial>
   </tendon>"""
+  if hand == "arm":
+    hand_xml = arm.arm_xml(lambda pos, quat: (
+        f'<body name="hand" pos="{pos}" quat="{quat}">'
+        f'<inertial pos="{_vec(arm.HAND_IPOS)}" mass="1e-08" '
+        'diaginertia="1e-08 1e-08 1e-08"/>'
+        f'{_gripper_xml(pad_mass=0.0)}</body>'))
+    equality = (f'<weld body1="mocap" body2="hand" '
+                f'relpose="{_vec(arm.WELD_RELPOSE)}" '
+                f'torquescale="{arm.WELD_TORQUESCALE:.10g}" '
+                f'solref="{arm.WELD_TIMECONST:.10g} 1"/>')
+  else:
+    hand_xml = f"""<body name="hand" pos="{origin}" quat="{quat}">
+      <joint name="hand_x" type="slide" damping="{hand_damping}"
+             armature="{armature[0]}" axis="0 0 1" limited="false"/>
+      <joint name="hand_y" type="slide" damping="{hand_damping}"
+             armature="{armature[1]}" axis="0 1 0" limited="false"/>
+      <joint name="hand_z" type="slide" damping="{hand_damping}"
+             armature="{armature[2]}" axis="-1 0 0" limited="false"/>
+      <inertial pos="0 0 0" mass="{HAND_BODY_MASS}" diaginertia="1e-4 1e-4 1e-4"/>
+{_gripper_xml()}
+    </body>"""
+    equality = (f'<connect body1="mocap" body2="hand" anchor="0 0 0" '
+                f'solref="{float(weld_timeconst):.10g} 1"/>')
   return f"""<mujoco model="sawyer_mjx">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0025" iterations="{iterations}"
@@ -261,15 +294,31 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     <body name="mocap" mocap="true" pos="{origin}" quat="{quat}">
       <site name="mocap" size="0.01" rgba="0 0.5 0.5 0"/>
     </body>
-    <body name="hand" pos="{origin}" quat="{quat}">
-      <joint name="hand_x" type="slide" damping="{hand_damping}"
-             armature="{armature[0]}" axis="0 0 1" limited="false"/>
-      <joint name="hand_y" type="slide" damping="{hand_damping}"
-             armature="{armature[1]}" axis="0 1 0" limited="false"/>
-      <joint name="hand_z" type="slide" damping="{hand_damping}"
-             armature="{armature[2]}" axis="-1 0 0" limited="false"/>
-      <inertial pos="0 0 0" mass="{HAND_BODY_MASS}" diaginertia="1e-4 1e-4 1e-4"/>
-      <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
+    {hand_xml}
+    {task.worldbody}
+  </worldbody>
+  <contact>
+    {pair_xml}
+  </contact>
+  <equality>
+    {equality}
+  </equality>
+  {reach_xml}
+  <actuator>
+    <position name="r_close" joint="r_close" kp="400" ctrlrange="-1 1"/>
+    <position name="l_close" joint="l_close" kp="400" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def _gripper_xml(pad_mass: float = FINGER_PART_MASS) -> str:
+  """The ``hand`` body's contents: gripper-base collider, sites, fingers.
+
+  Each finger is a claw of ``FINGER_PART_MASS`` and a pad of ``pad_mass``
+  (the original's pads weigh nothing).
+  """
+  return f"""      <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
             size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
@@ -283,7 +332,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
               rgba="1 0 0 1"/>
         <body name="rightpad" pos="0 0.003 0">
           <geom name="{RIGHT_PAD_GEOM}" type="box" pos="0 -0.0015 0"
-                size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}" friction="2 0.1 0.002"
+                size="0.045 0.0045 0.015" mass="{pad_mass}" friction="2 0.1 0.002"
                 solimp="0.95 0.99 0.01" solref="0.01 1" rgba="1 1 1 0.3"/>
         </body>
       </body>
@@ -296,28 +345,11 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
               rgba="1 0 0 1"/>
         <body name="leftpad" pos="0 -0.003 0">
           <geom name="{LEFT_PAD_GEOM}" type="box" pos="0 0.0015 0"
-                size="0.045 0.0045 0.015" mass="{FINGER_PART_MASS}"
+                size="0.045 0.0045 0.015" mass="{pad_mass}"
                 friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
                 solref="0.01 1" rgba="0 1 1 0.3"/>
         </body>
-      </body>
-    </body>
-    {task.worldbody}
-  </worldbody>
-  <contact>
-    {pair_xml}
-  </contact>
-  <equality>
-    <connect body1="mocap" body2="hand" anchor="0 0 0"
-             solref="{float(weld_timeconst):.10g} 1"/>
-  </equality>
-  {reach_xml}
-  <actuator>
-    <position name="r_close" joint="r_close" kp="400" ctrlrange="-1 1"/>
-    <position name="l_close" joint="l_close" kp="400" ctrlrange="-1 1"/>
-  </actuator>
-</mujoco>
-"""
+      </body>"""
 
 
 def worldbody_xml(filename: str) -> str:
