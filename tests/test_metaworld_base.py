@@ -95,10 +95,12 @@ def test_reset_observation_layout(rollout):
   _, out = rollout
   obs0 = out["obs"][0]
   np.testing.assert_array_equal(obs0[:, 18:36], obs0[:, 0:18])
-  # The hand hangs below its mocap under the arm's weight, as the native
-  # one does after the reset (z 0.1957 there, 4.3 mm low).
-  np.testing.assert_allclose(obs0[:, 0:2], np.broadcast_to(
-      ButtonPress.HAND_INIT_POS[:2], (NUM_ENVS, 2)), atol=1e-3)
+  # As the native arm after its reset: still swinging, 4.5 mm ahead of its
+  # mocap in x, and 4.3 mm below it under the arm's weight.
+  ahead = obs0[:, 0] - ButtonPress.HAND_INIT_POS[0]
+  assert np.all((ahead > 0.003) & (ahead < 0.006)), ahead
+  np.testing.assert_allclose(obs0[:, 1], ButtonPress.HAND_INIT_POS[1],
+                             atol=1e-3)
   sag = ButtonPress.HAND_INIT_POS[2] - obs0[:, 2]
   assert np.all((sag > 0.003) & (sag < 0.005)), sag
   np.testing.assert_allclose(obs0[:, 3], 1.0, atol=1e-3)  # gripper open
@@ -126,7 +128,7 @@ def test_actions_move_hand_about_1cm_per_step(rollout):
     per_step = sign * (hand[10, env_index, axis] - hand[9, env_index, axis])
     assert per_step == pytest.approx(0.01, abs=0.002)
     others = np.delete(hand[40, env_index] - hand[0, env_index], axis)
-    assert np.all(np.abs(others) < 0.003)
+    assert np.all(np.abs(others) < 0.007)  # the arm's swing after the reset
 
 
 def test_gripper_closes_and_mocap_is_clipped(rollout):
@@ -137,20 +139,21 @@ def test_gripper_closes_and_mocap_is_clipped(rollout):
   assert obs[-1, 5, 2] == pytest.approx(base.MOCAP_HIGH[2], abs=0.005)
 
 
-def test_hand_reset_is_settled(rollout):
-  """The precomputed hand reset is a fixed point of the MJX dynamics.
-
-  Holding the hand reset's action (mocap at HAND_INIT_POS, gripper open) for
-  160 steps leaves the observation where the reset put it, so running more
-  settling iterations in MJX would not change the reset state.
+def test_hand_reset_swings_to_rest(rollout):
+  """Holding the hand reset's action (mocap at HAND_INIT_POS, gripper open),
+  the arm swings back to its mocap over about 40 steps, as the native one
+  does (tests/test_metaworld_arm.py has the native numbers), then rests.
   """
   _, out = rollout
+  hand = out["obs"][:, 4, :3]
+  assert abs(hand[40, 0] - ButtonPress.HAND_INIT_POS[0]) < 1e-3
+  assert np.abs(hand[40:] - hand[40]).max() < 1e-3
   drift = np.abs(out["obs"][:, 4, :18] - out["obs"][0, 4, :18])
-  assert drift[:, 0:4].max() < 5e-4  # hand and gripper
+  assert drift[:, 3].max() < 5e-4  # the gripper
   # The button's spring (0.25 N at q = 0) settles it into its soft limit by
   # under a millimetre, in the original as well (its qpos is set after the
   # hand reset).
-  assert drift.max() < 1e-3
+  assert drift[:, 4:].max() < 1e-3
 
 
 def test_task_vectors_drawn_from_range(rollout):

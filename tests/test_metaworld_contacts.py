@@ -19,8 +19,29 @@ HAND_BODIES = ("hand", "rightclaw", "leftclaw", "rightpad", "leftpad")
 HAND_FLOOR = 0.045
 
 
-def _model(task):
-  return TASKS[task](base.default_config()).mj_model
+def _model(task, hand=None):
+  config = base.default_config()
+  if hand is not None:
+    config.hand = hand
+  return TASKS[task](config).mj_model
+
+
+def _free_hand_model(task):
+  """The task with the hand on slides, which the tests below place by
+  ``qpos[:3]``; its gripper and contact pairs are the arm scene's
+  (``test_both_hands_have_the_same_gripper_and_pairs``)."""
+  return _model(task, hand="free")
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_both_hands_have_the_same_gripper_and_pairs(task):
+  arm_model, free_model = _model(task, "arm"), _free_hand_model(task)
+  assert _pairs(arm_model) == _pairs(free_model)
+  for name in scene.HAND_GEOMS:
+    a, f = arm_model.geom(name), free_model.geom(name)
+    np.testing.assert_allclose(a.size, f.size)
+    np.testing.assert_allclose(a.pos, f.pos)
+    np.testing.assert_allclose(a.friction, f.friction)
 
 
 def _pairs(model):
@@ -99,7 +120,7 @@ def _static(model, geom):
 
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_every_hand_collider_meets_every_reachable_object_collider(task):
-  model = _model(task)
+  model = _free_hand_model(task)  # the hand at HAND_ORIGIN at qpos0
   data = mujoco.MjData(model)
   mujoco.mj_forward(model, data)
   pairs = _pairs(model)
@@ -127,7 +148,7 @@ def test_drawn_only_geoms_are_never_paired(task):
 def test_the_hand_stops_on_top_of_the_button_box():
   """Coming down onto the box's top, the fingers rest on it (the hole a
   learned policy found: it pressed the button through the housing)."""
-  model = _model("button-press")
+  model = _free_hand_model("button-press")
   model.body_pos[model.body("box").id] = (0.0, 0.9, 0.115)
   data = mujoco.MjData(model)
   start = np.array([0.0, 0.9, 0.35])
@@ -144,7 +165,7 @@ def test_the_hand_stops_on_top_of_the_button_box():
 
 
 def _button_model():
-  model = _model("button-press")
+  model = _free_hand_model("button-press")
   data = mujoco.MjData(model)
   mujoco.mj_forward(model, data)
   disc = [i for i in range(model.ngeom)

@@ -13,9 +13,8 @@ other Meta-world test files share (``tests/metaworld_rollouts.py``).
 Targets: hand within 1 cm of the native one after 10 and 50 steps, objects
 within 2 cm after 50 expert steps, the gripper's opening (obs[3]) within
 0.05 after 50 steps, the return of the 60 steps within 10% (medians over
-the resets). ``KNOWN_GAPS`` holds the measured bound of each
-place our model still misses a target, with its cause; a change that makes
-one of them worse fails too.
+the resets). ``KNOWN_GAPS`` would hold the measured bound of a place where
+our model still misses a target, with its cause.
 """
 
 import os
@@ -37,28 +36,10 @@ OBJECT_TARGET = 0.02  # m, after 50 expert steps
 GRIPPER_TARGET = 0.05  # |obs[3] difference| after 50 steps
 RETURN_TARGET = 0.10  # relative error of the 60-step return
 
-# (task, actions, what) -> bound, where the target is not met yet.
-KNOWN_GAPS = {
-    # The expert pushes the button in from step ~45: our button gives way
-    # faster than the native one (2 cm ahead at step 50); the box and disc are
-    # primitive envelopes of the original's meshes.
-    ("button-press", "expert", "hand@50"): 0.025,
-    ("button-press", "expert", "object@50"): 0.025,
-    # Our hand reaches the door's handle about 2 cm further along y by step
-    # 25 (our capsule grip stands for two cylinders); in two of the six
-    # resets our closing fingers then land on top of the handle and stay
-    # there, where the native ones come down beside it.
-    ("door-open", "expert", "hand@50"): 0.035,
-    # The native fingers press the puck 1.6 cm into the table and carry it
-    # between the claws; ours (one box per finger where the original has a
-    # claw and a pad) carry it 1.3 cm off the native path by step 50, a
-    # little wider open.
-    ("sweep-into", "expert", "hand@50"): 0.017,
-    ("sweep-into", "expert", "gripper@50"): 0.10,
-    # Positions agree (< 1 cm) and the grip on the handle within 0.03; the
-    # return's grasp and placing terms still read the hammer 15% higher.
-    ("hammer", "expert", "return"): 0.20,
-}
+# (task, actions, what) -> bound, where the target is not met yet: none with
+# the arm (hand = "arm"). With the free hand on slides the expert's hand was
+# 2.0 cm off after 50 steps on button-press and 1.7 cm on sweep-into.
+KNOWN_GAPS: dict = {}
 
 
 @pytest.fixture(scope="module", params=sorted(TASKS))
@@ -112,23 +93,3 @@ def test_return_along_the_replay_matches_native(replayed, kind):
   mine = np.median(ours[kind]["reward"].sum(axis=1))
   bound = _bound(task, kind, "return", RETURN_TARGET)
   assert abs(mine - native) <= bound * native, (task, kind, mine, native)
-
-
-def test_known_gaps_are_still_gaps(replayed):
-  """A bound that the model now meets is stale: tighten it or drop it."""
-  task, recording, ours = replayed
-  for (gap_task, kind, what), bound in KNOWN_GAPS.items():
-    if gap_task != task:
-      continue
-    if what == "return":
-      native = np.median(recording[f"{kind}_reward"].sum(axis=1))
-      value = abs(np.median(ours[kind]["reward"].sum(axis=1)) - native) / native
-      target = RETURN_TARGET
-    else:
-      name, step = what.split("@")
-      value = float(np.median(fidelity.errors(
-          task, recording[f"{kind}_frames"], ours[kind]["frames"],
-          steps=(int(step),))[int(step)][name]))
-      target = {"hand": HAND_TARGET, "object": OBJECT_TARGET,
-                "gripper": GRIPPER_TARGET}[name]
-    assert value > target, f"{task} {kind} {what}: {value:.4f} meets the target now"

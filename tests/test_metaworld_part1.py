@@ -54,7 +54,9 @@ def _joint_and_hand(task, task_vector):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_reward_at_hand_built_states(task):
-  env = metaworld.TASKS[task](metaworld.base.default_config())
+  config = metaworld.base.default_config()
+  config.hand = "free"  # the hand placed by its slides (qpos[:3])
+  env = metaworld.TASKS[task](config)
   task_vector = np.array(env.TASK_LOW) * 0.3 + np.array(env.TASK_HIGH) * 0.7
   joint, q_goal, hand_goal = _joint_and_hand(task, task_vector)
   qadr = env.qpos_adr(joint)
@@ -93,7 +95,9 @@ _WALLS = (
 def test_hand_stops_at_flat_objects(task, task_vector, start, face_y):
   """The mocap runs 20+ cm past the face; the hand's front (y + 0.053) stops
   at it, within the soft contact's few millimetres (native MuJoCo)."""
-  env = metaworld.TASKS[task](metaworld.base.default_config())
+  config = metaworld.base.default_config()
+  config.hand = "free"  # started by its slides (qpos[:3]); same gripper
+  env = metaworld.TASKS[task](config)
   model = env.mj_model
   body = model.body(env.MOVABLE_BODY).id
   model.body_pos[body] = task_vector

@@ -1,6 +1,7 @@
-"""The hand stops where the original's arm runs out of reach.
+"""The free hand (``hand = "free"``) stops where the original's arm runs out
+of reach.
 
-Our hand has no arm: without a limit it follows its mocap anywhere inside
+The free hand has no arm: without a limit it follows its mocap anywhere inside
 the mocap box, where the original's 7-joint arm cannot take it (over the
 sweep-into hole the native tcp stays 2 cm higher). Native MuJoCo on the
 composed scene, contacts off; no compile.
@@ -42,7 +43,10 @@ def test_without_the_reach_the_hand_goes_past_the_native_arm():
 
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_every_task_has_the_reach_and_can_leave_it_out(task):
+  """On the free hand; the arm has its own reach (no tendon)."""
   config = base.default_config()
+  assert TASKS[task](config).mj_model.ntendon == 0  # the arm
+  config.hand = "free"
   model = TASKS[task](config).mj_model
   assert model.ntendon == 1
   assert model.tendon_range[0, 1] == pytest.approx(scene.ARM_REACH_RADIUS)

@@ -85,10 +85,10 @@ def default_config() -> config_dict.ConfigDict:
       # once with native MuJoCo at construction (no compile or run cost);
       # "simulate": run them in MJX at every reset (a lax.scan).
       hand_reset="precomputed",
-      # "free": the hand on three slides, the arm stood in for by the next
-      # four fields; "arm": the original's 7-joint arm carries the hand
-      # (scene.compose_xml, mrn_jax/envs/metaworld/arm.py)
-      hand="free",
+      # "arm": the original's 7-joint arm carries the hand (envs/metaworld/
+      # arm.py); "free": the hand on three slides, the arm stood in for by
+      # the next four fields and arm_load / arm_reach
+      hand="arm",
       hand_axis_mass=(0.2, 0.2, 2.3),
       hand_damping=0.0,
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
