@@ -1,4 +1,5 @@
-"""The Sawyer arm that carries the hand (``scene.compose_xml(hand="arm")``).
+"""The Sawyer arm that carries the hand (``scene.compose_xml(hand="arm")``
+builds its bodies from these rows).
 
 In Meta-world the mocap body pulls the ``hand`` body through a weld, and the
 hand is the end of a 7-joint arm (``right_j0`` .. ``right_j6``, each hinge
@@ -38,7 +39,7 @@ ARM_BODIES = (
 # along its local z. MuJoCo's constraint softness (``body_invweight0``, at
 # qpos0) is computed at that point, so the weld's give under the arm's
 # weight depends on it: 3.7 mm of sag at rest with it, 1.1 mm at the origin.
-HAND_IPOS = (0, 0, 0.12)
+HAND_IPOS = ARM_BODIES[-1][5]
 ARM_JOINTS = tuple(row[8] for row in ARM_BODIES if row[8] is not None)
 # The original's mocap weld after ``reset_mocap_welds``: relpose at the
 # mocap (position 0, quaternion (-1, 0, 0, 0)), torquescale 5, solref 0.02.
@@ -46,37 +47,3 @@ WELD_RELPOSE = (0, 0, 0, -1, 0, 0, 0)
 WELD_TORQUESCALE = 5.0
 WELD_TIMECONST = 0.02
 
-
-def _vec(v) -> str:
-  return " ".join(f"{float(x):.10g}" for x in v)
-
-
-def arm_xml(hand_body) -> str:
-  """The arm's ``<body>`` tree, with ``hand_body(pos, quat)`` at its end.
-
-  Args:
-    hand_body: returns the MJCF text of the ``hand`` body (the gripper) for
-      the pose the chain gives it relative to ``right_hand``.
-
-  Returns:
-    MJCF text of the arm, rooted at the world origin.
-  """
-  children: dict[str, list] = {}
-  for row in ARM_BODIES:
-    children.setdefault(row[1], []).append(row)
-
-  def body(row) -> str:
-    (name, _, pos, quat, mass, ipos, iquat, inertia,
-     joint, jrange, damping, armature) = row
-    if name == "hand":
-      return hand_body(_vec(pos), _vec(quat))
-    joint_xml = "" if joint is None else (
-        f'<joint name="{joint}" type="hinge" axis="0 0 1" '
-        f'range="{_vec(jrange)}" damping="{damping}" armature="{armature}"/>')
-    inner = "\n".join(body(child) for child in children.get(name, ()))
-    return (f'<body name="{name}" pos="{_vec(pos)}" quat="{_vec(quat)}">'
-            f'<inertial pos="{_vec(ipos)}" quat="{_vec(iquat)}" '
-            f'mass="{float(mass):.10g}" diaginertia="{_vec(inertia)}"/>'
-            f'{joint_xml}\n{inner}</body>')
-
-  return "\n".join(body(row) for row in children["base"])

@@ -252,11 +252,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     </spatial>
   </tendon>"""
   if hand == "arm":
-    hand_xml = arm.arm_xml(lambda pos, quat: (
-        f'<body name="hand" pos="{pos}" quat="{quat}">'
-        f'<inertial pos="{_vec(arm.HAND_IPOS)}" mass="1e-08" '
-        'diaginertia="1e-08 1e-08 1e-08"/>'
-        f'{_gripper_xml(pad_mass=0.0)}</body>'))
+    hand_xml = _arm_xml()
     equality = (f'<weld body1="mocap" body2="hand" '
                 f'relpose="{_vec(arm.WELD_RELPOSE)}" '
                 f'torquescale="{arm.WELD_TORQUESCALE:.10g}" '
@@ -310,6 +306,35 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
   </actuator>
 </mujoco>
 """
+
+
+def _arm_xml() -> str:
+  """The original's arm (``arm.ARM_BODIES``) rooted at the world origin,
+  ending in the ``hand`` body with our gripper (its pads massless, as the
+  original's). The hand gets a tiny mass at ``arm.HAND_IPOS``, where MuJoCo
+  computes the weld's softness."""
+  children: dict[str, list] = {}
+  for row in arm.ARM_BODIES:
+    children.setdefault(row[1], []).append(row)
+
+  def body(row) -> str:
+    (name, _, pos, quat, mass, ipos, iquat, inertia,
+     joint, jrange, damping, armature) = row
+    if name == "hand":
+      return (f'<body name="hand" pos="{_vec(pos)}" quat="{_vec(quat)}">'
+              f'<inertial pos="{_vec(arm.HAND_IPOS)}" mass="1e-08" '
+              'diaginertia="1e-08 1e-08 1e-08"/>'
+              f'{_gripper_xml(pad_mass=0.0)}</body>')
+    joint_xml = "" if joint is None else (
+        f'<joint name="{joint}" type="hinge" axis="0 0 1" '
+        f'range="{_vec(jrange)}" damping="{damping}" armature="{armature}"/>')
+    inner = "\n".join(body(child) for child in children.get(name, ()))
+    return (f'<body name="{name}" pos="{_vec(pos)}" quat="{_vec(quat)}">'
+            f'<inertial pos="{_vec(ipos)}" quat="{_vec(iquat)}" '
+            f'mass="{float(mass):.10g}" diaginertia="{_vec(inertia)}"/>'
+            f'{joint_xml}\n{inner}</body>')
+
+  return "\n".join(body(row) for row in children["base"])
 
 
 def _gripper_xml(pad_mass: float = FINGER_PART_MASS) -> str:
