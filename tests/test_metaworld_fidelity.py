@@ -93,3 +93,19 @@ def test_return_along_the_replay_matches_native(replayed, kind):
   mine = np.median(ours[kind]["reward"].sum(axis=1))
   bound = _bound(task, kind, "return", RETURN_TARGET)
   assert abs(mine - native) <= bound * native, (task, kind, mine, native)
+
+
+def test_hammer_lifts_as_natively_where_few_iterations_drop_it():
+  """``hammer_far_grasp.npz``: ``native.py record hammer OUT --steps 60
+  --seed 1 --vectors V`` on two resets where, at 4 solver iterations (the
+  other tasks' count), the handle slipped out of the pads as the lift
+  began and the expert never lifted the hammer. At the hammer's 8 the
+  hammer rises with the hand, as natively: within 1 cm of the native
+  height on each reset, 45 steps in (the lift starts near step 25)."""
+  recording = dict(np.load(os.path.join(DATA, "hammer_far_grasp.npz")))
+  ours = metaworld_rollouts.shared("hammer").replay(
+      recording["task_vectors"], recording["expert_actions"])
+  native_z = recording["expert_frames"][:, 45, 6]
+  error = np.abs(ours["frames"][:, 45, 6] - native_z)
+  assert native_z.min() > 0.1, native_z  # natively lifted off the table
+  assert error.max() <= HAND_TARGET, (error, native_z)

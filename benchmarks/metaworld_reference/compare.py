@@ -8,7 +8,8 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
       first, or use the recordings shipped in tests/data/metaworld_native).
   python benchmarks/metaworld_reference/compare.py experts [--tasks ...]
       (b) Meta-world's v3 experts closed-loop on 50 matched resets, goal
-      visible: return and success on each side.
+      visible: return and success on each side, and the mean reward per
+      step in spans of the episode (where the returns part).
   python benchmarks/metaworld_reference/compare.py speed [--tasks ...]
       Env steps/s: ours (``mrn_jax.envs.metaworld.benchmark``, 4 and 64
       envs, jitted scan of random actions) and native (one core, process
@@ -56,6 +57,8 @@ RECORDINGS = os.path.join(ROOT, "tests", "data", "metaworld_native")
 TASKS = ("button-press", "window-open", "door-open", "drawer-open",
          "sweep-into", "hammer")
 EPISODE = 500
+# experts: the spans of steps whose mean reward the table compares.
+PROFILE_EDGES = (0, 50, 100, 200, 300, 500)
 
 
 def native_python(venv: str) -> str:
@@ -146,21 +149,28 @@ def matched_vectors(task, count, seed):
 
 
 def our_closed_loop(task, vectors, act, goal_observable, steps=EPISODE,
-                    overrides=()):
-  """Return and success of ``act(obs batch) -> actions`` on our task."""
+                    overrides=(), per_step=False):
+  """Return and success of ``act(obs batch) -> actions`` on our task
+  (``per_step``: each reset's rewards (R, steps) instead of its return, and
+  its frames obs[:18] (R, steps + 1, 18) as a third result)."""
   import jax  # pylint: disable=import-outside-toplevel
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
   _, reset, step = _our_env(task, goal_observable, overrides)
   state = reset(jax.random.split(jax.random.PRNGKey(0), len(vectors)),
                 jnp.asarray(vectors, jnp.float32))
-  returns = np.zeros(len(vectors))
+  rewards = np.zeros((steps, len(vectors)))
   success = np.zeros(len(vectors))
-  for _ in range(steps):
+  frames = [np.asarray(state.obs)[:, :18]]
+  for t in range(steps):
     action = act(np.asarray(state.obs))
     state = step(state, jnp.asarray(action, jnp.float32))
-    returns += np.asarray(state.reward)
+    rewards[t] = np.asarray(state.reward)
     success = np.maximum(success, np.asarray(state.metrics["success"]))
-  return returns, success
+    if per_step:
+      frames.append(np.asarray(state.obs)[:, :18])
+  if per_step:
+    return rewards.T, success, np.stack(frames, axis=1)
+  return rewards.sum(axis=0), success
 
 
 class ExpertPipe:
@@ -179,7 +189,9 @@ class ExpertPipe:
     self.proc.wait()
 
 
-def experts_table(tasks, venv, resets, seed):
+def experts_table(tasks, venv, resets, seed, trace=None):
+  """``trace``: a path prefix; writes ``<trace>.<task>.npz`` with both
+  sides' rewards and frames (obs[:18]) of every step of every reset."""
   rows = []
   for task in tasks:
     vectors = matched_vectors(task, resets, seed)
@@ -191,14 +203,26 @@ def experts_table(tasks, venv, resets, seed):
       native = {k: native[k] for k in native.files}
     pipe = ExpertPipe(venv, task)
     try:
-      returns, success = our_closed_loop(task, vectors, pipe, True)
+      rewards, success, frames = our_closed_loop(task, vectors, pipe, True,
+                                                 per_step=True)
     finally:
       pipe.close()
-    rows.append({"task": task, "resets": resets,
-                 "native_return": float(np.median(native["returns"])),
-                 "our_return": float(np.median(returns)),
-                 "native_success": float(native["success"].mean()),
-                 "our_success": float(success.mean())})
+    if trace:
+      np.savez_compressed(f"{trace}.{task}.npz", task_vectors=vectors,
+                          native_rewards=native["rewards"],
+                          native_frames=native["frames"],
+                          our_rewards=rewards, our_frames=frames)
+    row = {"task": task, "resets": resets,
+           "native_return": float(np.median(native["returns"])),
+           "our_return": float(np.median(rewards.sum(axis=1))),
+           "native_success": float(native["success"].mean()),
+           "our_success": float(success.mean())}
+    for lo, hi in zip(PROFILE_EDGES[:-1], PROFILE_EDGES[1:]):
+      row[f"native_reward@{lo}-{hi}"] = float(
+          np.median(native["rewards"][:, lo:hi].mean(axis=1)))
+      row[f"our_reward@{lo}-{hi}"] = float(
+          np.median(rewards[:, lo:hi].mean(axis=1)))
+    rows.append(row)
   return rows
 
 
@@ -210,6 +234,15 @@ def print_experts(rows):
     print(f"| {r['task']} | {r['native_return']:.0f} | {r['our_return']:.0f} | "
           f"{r['our_return'] / max(r['native_return'], 1e-9):.2f} | "
           f"{r['native_success']:.2f} | {r['our_success']:.2f} |")
+  spans = [f"{lo}-{hi}" for lo, hi in zip(PROFILE_EDGES[:-1], PROFILE_EDGES[1:])]
+  print("\nWhere the returns part: the median over the resets of the mean "
+        "reward per step in each span of steps, native / ours.\n")
+  print("| task | " + " | ".join(f"steps {s}" for s in spans) + " |")
+  print("|---|" + "---|" * len(spans))
+  for r in rows:
+    print(f"| {r['task']} | " + " | ".join(
+        f"{r[f'native_reward@{s}']:.2f} / {r[f'our_reward@{s}']:.2f}"
+        for s in spans) + " |")
 
 
 # ----- speed ------------------------------------------------------------------
@@ -422,6 +455,9 @@ def main(argv=None):
   parser.add_argument("--resets", type=int, default=50)
   parser.add_argument("--seed", type=int, default=1)
   parser.add_argument("--out", help="write the rows as JSON here")
+  parser.add_argument("--trace", metavar="PREFIX",
+                      help="experts: write every step of both sides to "
+                      "PREFIX.<task>.npz")
   parser.add_argument("--ours", type=parse_override, action="append",
                       default=[], metavar="FIELD=VALUE",
                       help="a field of our tasks' config, for every table "
@@ -437,7 +473,8 @@ def main(argv=None):
     rows = replay_table(args.tasks, args.recordings)
     print_replay(rows)
   elif args.command == "experts":
-    rows = experts_table(args.tasks, args.venv, args.resets, args.seed)
+    rows = experts_table(args.tasks, args.venv, args.resets, args.seed,
+                         args.trace)
     print_experts(rows)
   elif args.command == "speed":
     rows = speed_table(args.tasks, args.venv)

@@ -6,15 +6,17 @@ to the project side (``compare.py``) through ``.npz`` files and, for the
 closed-loop expert on our tasks, through a pipe.
 
 Commands:
-  record TASK OUT.npz [--resets R] [--steps T] [--seed S]
-      R matched resets (task vectors drawn by the task's rule); for each, the
+  record TASK OUT.npz [--resets R] [--steps T] [--seed S] [--vectors V.npy]
+      R matched resets (task vectors drawn by the task's rule, or the rows
+      of V); for each, the
       v3 expert's closed-loop actions and a smooth random action sequence,
       T steps each, with the native trajectory of every sequence: hand
       (obs[0:3]), gripper opening (obs[3]), object block (obs[4:18]), reward
       and success, at steps 0..T.
   expert TASK OUT.npz --vectors V.npy [--steps T]
-      The expert, closed-loop, on the given task vectors: return and success
-      of each episode (goal visible, as the experts need).
+      The expert, closed-loop, on the given task vectors: return, success
+      and the rewards and frames of each episode (goal visible, as the
+      experts need).
   serve TASK
       Reads batches of observations on stdin and writes the expert's actions
       for each on stdout (each array framed as an 8-byte length and its
@@ -127,10 +129,12 @@ def rollout(env, vector, actions=None, policy=None, steps: int = 200):
           np.asarray(rewards, np.float32), np.asarray(success, np.float32))
 
 
-def record(task, out, resets, steps, seed):
+def record(task, out, resets, steps, seed, vectors=None):
   env = make_env(task)
   rng = np.random.default_rng(seed)
-  vectors = draw_vectors(env, task, resets, rng)
+  if vectors is None:
+    vectors = draw_vectors(env, task, resets, rng)
+  resets = len(vectors)
   policy = EXPERTS[task]()
   result = {"task_vectors": vectors}
   for kind in ("expert", "random"):
@@ -149,7 +153,9 @@ def expert(task, out, vectors, steps):
   policy = EXPERTS[task]()
   runs = [rollout(env, v, policy=policy, steps=steps) for v in vectors]
   np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
-                      success=np.array([r[3].max() for r in runs]))
+                      success=np.array([r[3].max() for r in runs]),
+                      rewards=np.stack([r[2][1:] for r in runs]),
+                      frames=np.stack([r[1] for r in runs]))
 
 
 def serve(task):
@@ -280,6 +286,8 @@ def main(argv=None):
   p.add_argument("--resets", type=int, default=10)
   p.add_argument("--steps", type=int, default=200)
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--vectors", default=None,
+                 help="a .npy of task vectors to record instead of drawn ones")
   p = sub.add_parser("expert")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("out")
@@ -309,7 +317,8 @@ def main(argv=None):
   p.add_argument("--weld_timeconst", type=float, default=None)
   args = parser.parse_args(argv)
   if args.command == "record":
-    record(args.task, args.out, args.resets, args.steps, args.seed)
+    record(args.task, args.out, args.resets, args.steps, args.seed,
+           None if args.vectors is None else np.load(args.vectors))
   elif args.command == "expert":
     expert(args.task, args.out, np.load(args.vectors), args.steps)
   elif args.command == "serve":

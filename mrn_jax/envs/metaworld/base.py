@@ -94,7 +94,7 @@ def default_config() -> config_dict.ConfigDict:
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
       arm_load=scene.ARM_LOAD,  # N down on the hand: the arm's weight
       arm_reach=True,  # the hand stops where the arm's reach ends (scene.ARM_REACH_*)
-      solver_iterations=4,  # Newton iterations (the original: 50)
+      solver_iterations=None,  # Newton iterations; None: the task's SOLVER_ITERATIONS (the original: 50)
       solver_ls_iterations=8,  # line-search iterations
       solver_cone="pyramidal",  # the original's elliptic runs far slower in MJX
       # pyramidal contacts as soft as elliptic ones (scene.soften_as_elliptic)
@@ -136,6 +136,8 @@ class SawyerEnv(mjx_env.MjxEnv):
   GOAL_LOW: tuple[float, float, float] = MOCAP_LOW
   GOAL_HIGH: tuple[float, float, float] = MOCAP_HIGH
   MOVABLE_BODY: str | None = None
+  # Newton iterations when the config's solver_iterations is None.
+  SOLVER_ITERATIONS: int = 4
 
   def __init__(self, config: config_dict.ConfigDict,
                config_overrides: dict[str, Any] | None = None):
@@ -145,7 +147,7 @@ class SawyerEnv(mjx_env.MjxEnv):
         hand_axis_mass=tuple(self._config.hand_axis_mass),
         hand_damping=float(self._config.hand_damping),
         weld_timeconst=float(self._config.hand_weld_timeconst),
-        iterations=int(self._config.solver_iterations),
+        iterations=self.solver_iterations,
         ls_iterations=int(self._config.solver_ls_iterations),
         cone=str(self._config.solver_cone),
         reach_timeconst=(scene.ARM_REACH_TIMECONST if self._config.arm_reach
@@ -411,6 +413,12 @@ class SawyerEnv(mjx_env.MjxEnv):
   def xml(self) -> str:
     """The composed MJCF text."""
     return self._xml
+
+  @property
+  def solver_iterations(self) -> int:
+    """Newton iterations: the config's, or the task's own when it is None."""
+    value = self._config.solver_iterations
+    return int(self.SOLVER_ITERATIONS if value is None else value)
 
   @property
   def action_size(self) -> int:

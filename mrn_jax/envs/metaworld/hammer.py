@@ -159,6 +159,10 @@ class Hammer(base.SawyerEnv):
   TASK_HIGH = OBJ_HIGH
   GOAL_LOW = GOAL_LOW
   GOAL_HIGH = GOAL_HIGH
+  # At 4 the handle slipped out of the pads as the lift began at some
+  # resets (Meta-world's expert: success 0.94 over 50 resets, native 1.00);
+  # 8 holds it as natively (1.00).
+  SOLVER_ITERATIONS = 8
 
   @classmethod
   def task_model(cls):

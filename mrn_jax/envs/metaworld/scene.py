@@ -33,7 +33,8 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   0.046 and up), and geoms in ``DRAWN_ONLY_GROUP`` are drawn, not
   collided (each lies inside a collider that stands for it).
   ``tests/test_metaworld_contacts.py`` checks this for every task.
-* Solver: Newton, 4 iterations, 8 line-search iterations, pyramidal cone
+* Solver: Newton, 4 iterations (a task may set more: hammer 8), 8
+  line-search iterations, pyramidal cone
   with each contact as soft as under the original's elliptic cone
   (:func:`soften_as_elliptic`; the original: 50 iterations, tolerance
   1e-10, elliptic cone).
