@@ -35,6 +35,7 @@ HAND_TARGET = 0.01  # m, after 10 and 50 steps
 OBJECT_TARGET = 0.02  # m, after 50 expert steps
 GRIPPER_TARGET = 0.05  # |obs[3] difference| after 50 steps
 RETURN_TARGET = 0.10  # relative error of the 60-step return
+LIFT_TARGET = 0.01  # m, the hammer's height 45 steps into the lift
 
 # (task, actions, what) -> bound, where the target is not met yet: none with
 # the arm (hand = "arm"). With the free hand on slides the expert's hand was
@@ -108,4 +109,4 @@ def test_hammer_lifts_as_natively_where_few_iterations_drop_it():
   native_z = recording["expert_frames"][:, 45, 6]
   error = np.abs(ours["frames"][:, 45, 6] - native_z)
   assert native_z.min() > 0.1, native_z  # natively lifted off the table
-  assert error.max() <= HAND_TARGET, (error, native_z)
+  assert error.max() <= LIFT_TARGET, (error, native_z)

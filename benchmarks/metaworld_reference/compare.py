@@ -57,8 +57,9 @@ RECORDINGS = os.path.join(ROOT, "tests", "data", "metaworld_native")
 TASKS = ("button-press", "window-open", "door-open", "drawer-open",
          "sweep-into", "hammer")
 EPISODE = 500
-# experts: the spans of steps whose mean reward the table compares.
+# experts: the spans of steps (start, end) whose mean reward the table compares.
 PROFILE_EDGES = (0, 50, 100, 200, 300, 500)
+PROFILE_SPANS = tuple(zip(PROFILE_EDGES[:-1], PROFILE_EDGES[1:]))
 
 
 def native_python(venv: str) -> str:
@@ -213,11 +214,11 @@ def experts_table(tasks, venv, resets, seed, trace=None):
                           native_frames=native["frames"],
                           our_rewards=rewards, our_frames=frames)
     row = {"task": task, "resets": resets,
-           "native_return": float(np.median(native["returns"])),
+           "native_return": float(np.median(native["rewards"].sum(axis=1))),
            "our_return": float(np.median(rewards.sum(axis=1))),
            "native_success": float(native["success"].mean()),
            "our_success": float(success.mean())}
-    for lo, hi in zip(PROFILE_EDGES[:-1], PROFILE_EDGES[1:]):
+    for lo, hi in PROFILE_SPANS:
       row[f"native_reward@{lo}-{hi}"] = float(
           np.median(native["rewards"][:, lo:hi].mean(axis=1)))
       row[f"our_reward@{lo}-{hi}"] = float(
@@ -234,7 +235,7 @@ def print_experts(rows):
     print(f"| {r['task']} | {r['native_return']:.0f} | {r['our_return']:.0f} | "
           f"{r['our_return'] / max(r['native_return'], 1e-9):.2f} | "
           f"{r['native_success']:.2f} | {r['our_success']:.2f} |")
-  spans = [f"{lo}-{hi}" for lo, hi in zip(PROFILE_EDGES[:-1], PROFILE_EDGES[1:])]
+  spans = [f"{lo}-{hi}" for lo, hi in PROFILE_SPANS]
   print("\nWhere the returns part: the median over the resets of the mean "
         "reward per step in each span of steps, native / ours.\n")
   print("| task | " + " | ".join(f"steps {s}" for s in spans) + " |")

@@ -14,8 +14,8 @@ Commands:
       (obs[0:3]), gripper opening (obs[3]), object block (obs[4:18]), reward
       and success, at steps 0..T.
   expert TASK OUT.npz --vectors V.npy [--steps T]
-      The expert, closed-loop, on the given task vectors: return, success
-      and the rewards and frames of each episode (goal visible, as the
+      The expert, closed-loop, on the given task vectors: success, rewards
+      and frames of each episode (goal visible, as the
       experts need).
   serve TASK
       Reads batches of observations on stdin and writes the expert's actions
@@ -152,8 +152,7 @@ def expert(task, out, vectors, steps):
   env = make_env(task)
   policy = EXPERTS[task]()
   runs = [rollout(env, v, policy=policy, steps=steps) for v in vectors]
-  np.savez_compressed(out, returns=np.array([r[2].sum() for r in runs]),
-                      success=np.array([r[3].max() for r in runs]),
+  np.savez_compressed(out, success=np.array([r[3].max() for r in runs]),
                       rewards=np.stack([r[2][1:] for r in runs]),
                       frames=np.stack([r[1] for r in runs]))
 
