@@ -7,6 +7,9 @@ original's housing prevents). Native MuJoCo on the composed models; no
 compile.
 """
 
+import json
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -131,6 +134,13 @@ def test_every_hand_collider_meets_every_reachable_object_collider(task):
       # Static geoms wholly below where this collider can come down to are
       # out of its reach (the base and the table top).
       if _static(model, obj) and _top(model, data, obj) < HAND_FLOOR - reach:
+        continue
+      # A claw's bottom is flush with its pad's: the pad alone holds the
+      # finger up on a static top below (scene.PAD_TABLE_PAIRS).
+      pad = hand_geom.replace("claw_it", "pad_geom")
+      if (hand_geom in scene.CLAW_GEOMS and _static(model, obj)
+          and (pad, obj) in pairs
+          and reach <= _lowest_point_below_hand(model, data, pad) + 1e-9):
         continue
       if (hand_geom, obj) not in pairs:
         missing.append((hand_geom, obj))
@@ -309,3 +319,90 @@ def test_the_nail_stops_where_its_head_meets_the_block():
     data.qfrc_applied[dadr] = 50.0
     mujoco.mj_step(model, data)
   assert data.qpos[qadr] < 0.103, data.qpos[qadr]
+
+
+# The original's gripper and contact surfaces, recorded from native
+# Meta-world by ``benchmarks/metaworld_reference/native.py gripper``.
+_NATIVE = os.path.join(os.path.dirname(__file__), "data", "metaworld_native",
+                       "gripper.json")
+
+
+def _native():
+  with open(_NATIVE, encoding="utf-8") as f:
+    return json.load(f)
+
+
+def _in_hand_frame(model, data, geom):
+  hand = model.body("hand").id
+  rot = data.xmat[hand].reshape(3, 3)
+  return rot.T @ (data.geom_xpos[model.geom(geom).id] - data.xpos[hand])
+
+
+def test_the_fingers_are_the_originals_colliders():
+  """Each finger has the original's claw and pad boxes, each a collider:
+  the claw's outer face is what meets a door handle or a window from
+  outside (one box per finger spanning both, with the pad's friction, held
+  a handle the original's claw lets slip)."""
+  native = _native()["fingers"]
+  model = _model("door-open")
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  paired = {a for a, _ in _pairs(model)}
+  for side in ("right", "left"):
+    claw, pad = f"{side}claw_it", f"{side}pad_geom"
+    assert {claw, pad} <= set(scene.FINGER_GEOMS) and {claw, pad} <= paired
+    for name in (claw, pad):
+      np.testing.assert_allclose(model.geom(name).size, native[name]["size"])
+    # The pad's centre relative to its claw (the native fingers have slid a
+    # little at the reset; ours are at qpos0), and the claw's in the hand.
+    np.testing.assert_allclose(
+        _in_hand_frame(model, data, pad) - _in_hand_frame(model, data, claw),
+        np.subtract(native[pad]["centre"], native[claw]["centre"]), atol=1e-6)
+    np.testing.assert_allclose(_in_hand_frame(model, data, claw),
+                               native[claw]["centre"], atol=5e-4)
+
+
+def _mixed(a, b):
+  """MuJoCo's mix of two geoms' surfaces (equal priority and solmix)."""
+  slide, torsion, roll = np.maximum(a["friction"], b["friction"])
+  return {"condim": max(a["condim"], b["condim"]),
+          "friction": [slide, slide, torsion, roll, roll],
+          "solref": np.add(a["solref"], b["solref"]) / 2,
+          "solimp": np.add(a["solimp"], b["solimp"]) / 2,
+          "margin": max(a["margin"], b["margin"])}
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_hand_pairs_mix_the_originals_surfaces(task):
+  """Every pair of a finger collider with an object or the table has the
+  attributes MuJoCo gives the original's two geoms (before
+  ``soften_as_elliptic``); the gripper base meets objects with the
+  object's own values (``scene.hand_contact``)."""
+  native = _native()
+  surfaces = native["tasks"][task]
+  objects = {json.dumps(s, sort_keys=True) for s in surfaces["objects"].values()}
+  assert len(objects) == 1, objects  # one object class per task
+  obj = json.loads(objects.pop())
+  model = mujoco.MjModel.from_xml_string(TASKS[task](base.default_config()).xml)
+  tables = {scene.TABLE_GEOM, "top_front", "top_left", "top_right", "top_back"}
+  checked = 0
+  for k in range(model.npair):
+    names = {model.geom(int(model.pair_geom1[k])).name,
+             model.geom(int(model.pair_geom2[k])).name}
+    hand = names & set(scene.HAND_GEOMS)
+    if not hand:
+      continue
+    (hand_geom,), (other,) = hand, names - hand
+    other_surface = surfaces["table"] if other in tables else obj
+    if hand_geom == scene.HAND_BASE_GEOM:
+      expected = _mixed(other_surface, other_surface)
+    else:
+      expected = _mixed(native["fingers"][hand_geom], other_surface)
+    got = {"condim": int(model.pair_dim[k]), "friction": model.pair_friction[k],
+           "solref": model.pair_solref[k], "solimp": model.pair_solimp[k][:3],
+           "margin": float(model.pair_margin[k])}
+    for field, value in expected.items():
+      np.testing.assert_allclose(got[field], value, rtol=1e-6, atol=1e-9,
+                                 err_msg=f"{task}: {sorted(names)} {field}")
+    checked += 1
+  assert checked >= 5 * 2, checked

@@ -37,6 +37,11 @@ Commands:
       the arm's base down to ``hand`` and every side body of 1 g or more
       (the gripper below ``hand`` is ours),
       with pose, inertia and joint (axis z, range, damping, armature).
+  gripper OUT.json
+      The gripper's colliders and every task's contact surfaces: for each
+      finger geom its box size and centre in the hand's frame, and for each
+      collider class (finger geoms, the gripper base, the table, each task's
+      object bodies) condim, friction, solref, solimp and margin.
   transfer TASK POLICY.npz OUT.npz --vectors V.npy [--reset_steps N]
       [--weld_timeconst T]
       A deterministic MLP policy (``policy_export.save_actor``'s file) on the
@@ -276,6 +281,51 @@ def arm(task):
     print("    (" + ", ".join(row) + "),")
 
 
+FINGER_GEOMS = ("rightclaw_it", "rightpad_geom", "leftclaw_it", "leftpad_geom")
+
+
+def _surface(model, g):
+  return {"condim": int(model.geom_condim[g]),
+          "friction": [float(x) for x in model.geom_friction[g]],
+          "solref": [float(x) for x in model.geom_solref[g]],
+          "solimp": [float(x) for x in model.geom_solimp[g][:3]],
+          "margin": float(model.geom_margin[g])}
+
+
+def gripper(out):
+  import json  # pylint: disable=import-outside-toplevel
+  record = {"fingers": {}, "tasks": {}}
+  for task in sorted(EXPERTS):
+    env = make_env(task)
+    env.reset()
+    model, data = env.model, env.data
+    hand = model.body("hand").id
+    rot = data.xmat[hand].reshape(3, 3)
+    surfaces = {}
+    for g in range(model.ngeom):
+      if not (model.geom_contype[g] or model.geom_conaffinity[g]):
+        continue
+      name = model.geom(g).name
+      body = model.body(model.geom_bodyid[g]).name
+      if name in FINGER_GEOMS:
+        record["fingers"][name] = {
+            "size": [float(x) for x in model.geom_size[g]],
+            "centre": [float(x) for x in
+                       rot.T @ (data.geom_xpos[g] - data.xpos[hand])],
+            **_surface(model, g)}
+      elif body == "right_hand":
+        surfaces["hand_base"] = _surface(model, g)
+      elif body in ("tablelink", "RetainingWall", "world"):
+        surfaces.setdefault("table", _surface(model, g))
+      elif not body.startswith("right_"):
+        surfaces.setdefault("objects", {})[body] = _surface(model, g)
+    record["tasks"][task] = surfaces
+  with open(out, "w", encoding="utf-8") as f:
+    json.dump(record, f, indent=1, sort_keys=True)
+  print(f"gripper: {len(record['fingers'])} finger geoms, "
+        f"{len(record['tasks'])} tasks -> {out}")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="command", required=True)
@@ -307,6 +357,8 @@ def main(argv=None):
   p = sub.add_parser("arm")
   p.add_argument("task", nargs="?", default="button-press",
                  choices=sorted(EXPERTS))
+  p = sub.add_parser("gripper")
+  p.add_argument("out")
   p = sub.add_parser("transfer")
   p.add_argument("task", choices=sorted(EXPERTS))
   p.add_argument("policy")
@@ -330,6 +382,8 @@ def main(argv=None):
     reach(args.out, args.steps)
   elif args.command == "arm":
     arm(args.task)
+  elif args.command == "gripper":
+    gripper(args.out)
   else:
     transfer(args.task, args.policy, args.out, np.load(args.vectors),
              args.reset_steps, args.weld_timeconst)

@@ -41,7 +41,8 @@ EPISODE = 500
 # Hand colliders on each side, for the contact summary.
 NATIVE_HAND_BODIES = ("hand", "rightclaw", "rightpad", "leftclaw", "leftpad",
                       "right_l6", "right_l5", "right_l4")
-OUR_HAND_GEOMS = ("hand_base_col", "rightpad_geom", "leftpad_geom")
+OUR_HAND_GEOMS = ("hand_base_col", "rightpad_geom", "leftpad_geom",
+                  "rightclaw_it", "leftclaw_it")
 
 
 # ----- native side (reference venv) -----------------------------------------

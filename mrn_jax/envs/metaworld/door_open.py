@@ -80,25 +80,11 @@ def door_open_reward(obs: jnp.ndarray, action: jnp.ndarray,
                   "in_place_reward": opened}
 
 
-# Contact parameters of each pair: MuJoCo's mix of the two original geoms
-# (condim and friction the larger, solref/solimp the mean). Pads: condim 4,
-# friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01; door colliders
-# (class dl_col): condim 3, friction 1 0.005 0.0001, solref 0.01 1, solimp
-# 0.99 0.99 0.01; gripper base: MuJoCo defaults.
-PAD_OBJECT = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
-              'solimp="0.97 0.99 0.01"')
-# Gripper base: the base's choice (``scene.BASE_OBJECT_CONTACT``, the object
-# values, since the mixed ones let the box-shaped base slide through handles).
-BASE_OBJECT = 'condim="3" ' + scene.BASE_OBJECT_CONTACT
 # Every hand collider meets the door (plate, handle stem and grip) and the
 # safe's five walls, from every side.
 _DOOR_COLLIDERS = ("handle_grip", "handle_stem", "door_plate", "safe_left",
                    "safe_right", "safe_top", "safe_bottom", "safe_back")
-_PAIRS = (tuple((pad, obj, PAD_OBJECT) for pad in scene.FINGER_GEOMS
-                for obj in _DOOR_COLLIDERS) +
-          tuple((scene.HAND_BASE_GEOM, obj, BASE_OBJECT)
-                for obj in _DOOR_COLLIDERS) +
-          scene.PAD_TABLE_PAIRS)
+_PAIRS = scene.all_hand_pairs(_DOOR_COLLIDERS) + scene.PAD_TABLE_PAIRS
 
 
 class DoorOpen(base.SawyerEnv):

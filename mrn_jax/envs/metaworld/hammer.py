@@ -117,17 +117,9 @@ def hammer_reward(obs, action, tcp, left_pad_y, right_pad_y, obj_init_pos,
                            "quat_reward": reward_quat}
 
 
-# Contact parameters: MuJoCo's mix of the original geoms' (condim, friction the
-# larger; solref, solimp the mean). Hammer, nail and block (class hmr_col):
-# condim 3, friction 1 0.005 0.0001, solref 0.01 1, solimp 0.99 0.99 0.01;
-# pads: condim 4, friction 2 0.1 0.002, solref 0.01 1, solimp 0.95 0.99 0.01;
-# table: MuJoCo defaults.
-_PAD_HAMMER = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
-               'solimp="0.97 0.99 0.01"')
-_HAMMER_TABLE = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
-                 'solref="0.015 1" solimp="0.945 0.97 0.0055"')
-_HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
-                'solref="0.01 1" solimp="0.99 0.99 0.01"')
+# Hammer, nail and block are Meta-world object colliders (class hmr_col);
+# each pair's attributes are MuJoCo's mix of its two colliders'.
+_HAMMER_TABLE = scene.contact(scene.OBJECT, scene.MUJOCO_DEFAULT)
 # Every hand collider meets every hammer part, the nail and the block, from
 # every side; the hammer's handle and both head discs meet the block, and
 # both discs the nail head. The nail head meets the block's face, which
@@ -137,17 +129,14 @@ _HAMMER_NAIL = ('condim="3" friction="1 1 0.005 0.0001 0.0001" '
 _HAMMER_PARTS = ("HammerHandle", "HammerHead", "HammerHeadBack",
                  "HammerHeadRound")
 _PAIRS = (
-    tuple((part, pad, _PAD_HAMMER) for part in _HAMMER_PARTS
-          for pad in scene.FINGER_GEOMS) +
-    tuple((part, scene.HAND_BASE_GEOM, _HAMMER_NAIL) for part in _HAMMER_PARTS) +
-    scene.all_hand_pairs(("block", "nail_head", "nail_shaft"), _HAMMER_NAIL) +
+    scene.all_hand_pairs(_HAMMER_PARTS + ("block", "nail_head", "nail_shaft")) +
     tuple((part, scene.TABLE_GEOM, _HAMMER_TABLE)
           for part in ("HammerHandle", "HammerHeadRound")) +
-    tuple((part, target, _HAMMER_NAIL)
+    tuple((part, target, scene.OBJECT_CONTACT)
           for part in ("HammerHead", "HammerHeadBack")
           for target in ("nail_head", "block")) +
-    (("HammerHandle", "block", _HAMMER_NAIL),
-     ("nail_head", "block", _HAMMER_NAIL)) +
+    (("HammerHandle", "block", scene.OBJECT_CONTACT),
+     ("nail_head", "block", scene.OBJECT_CONTACT)) +
     scene.PAD_TABLE_PAIRS)
 
 

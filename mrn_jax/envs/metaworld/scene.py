@@ -14,10 +14,13 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   down, local y is world y, local z is world x).
 * Fingers: ``rightclaw``/``leftclaw`` on slides ``r_close`` (0..0.04) and
   ``l_close`` (-0.03..0), armature 100, damping 1000, driven by two position
-  actuators (kp 400, ctrlrange -1 1), as in the original. Each finger has one
-  box collider, ``rightpad_geom``/``leftpad_geom``, the union of the original
-  claw and pad boxes. Sites ``rightEndEffector``/``leftEndEffector`` are at the
-  finger tips (local x = 0.045).
+  actuators (kp 400, ctrlrange -1 1), as in the original. Each finger has
+  the original's two box colliders, the claw (``rightclaw_it``, outside) and
+  the pad (``rightpad_geom``, inside), each with the original's contact
+  surface (:data:`HAND_SURFACES`; a pair's attributes are MuJoCo's mix of
+  its two colliders', :func:`contact`). Sites
+  ``rightEndEffector``/``leftEndEffector`` are at the finger tips (local
+  x = 0.045).
 * The gripper-base mesh (``eGripperBase``, the part that pushes the button and
   the window handle) is replaced by one box ``hand_base_col`` that bounds the
   mesh's vertices measured in the original scene: world offset from the hand
@@ -25,7 +28,7 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
   the task's explicit ``<pair>`` elements, and the list is complete: each of
-  the hand's three colliders (``HAND_GEOMS``) is paired with every object
+  the hand's five colliders (``HAND_GEOMS``) is paired with every object
   collider it can reach, from every side (:func:`hand_pairs`), as every
   geom of the original's gripper collides with every object. What cannot
   meet is left out: the base (0.039 m and more above the hand) never comes
@@ -60,52 +63,106 @@ HAND_QUAT = (0.7071067811865476, 0.0, 0.7071067811865476, 0.0)
 HAND_BASE_GEOM = "hand_base_col"
 RIGHT_PAD_GEOM = "rightpad_geom"
 LEFT_PAD_GEOM = "leftpad_geom"
-FINGER_GEOMS = (RIGHT_PAD_GEOM, LEFT_PAD_GEOM)
+RIGHT_CLAW_GEOM = "rightclaw_it"
+LEFT_CLAW_GEOM = "leftclaw_it"
+PAD_GEOMS = (RIGHT_PAD_GEOM, LEFT_PAD_GEOM)
+CLAW_GEOMS = (RIGHT_CLAW_GEOM, LEFT_CLAW_GEOM)
+FINGER_GEOMS = PAD_GEOMS + CLAW_GEOMS
 HAND_GEOMS = (HAND_BASE_GEOM,) + FINGER_GEOMS
 TABLE_GEOM = "table_top"
 # MJCF geom group of geoms that are drawn but never collide.
 DRAWN_ONLY_GROUP = 2
 
-# Contact parameters of explicit pairs, from the original's geom classes and
-# MuJoCo's mixing rule (solref/solimp averaged over the two geoms). Meta-world
-# objects use solref (0.01, 1), solimp (0.99, 0.99, 0.01) (``*_col`` classes);
-# the pads use solref (0.01, 1), solimp (0.95, 0.99, 0.01); the gripper base
-# has MuJoCo's defaults (0.02, 1), (0.9, 0.95, 0.001), but mixing those
-# (solref 0.015, solimp 0.945 0.97) lets the box-shaped base slide through
-# the window handle when the mocap runs far ahead, where the original's mesh
-# holds with ~2 cm penetration; the base pairs use the object values instead.
-OBJECT_CONTACT = 'solref="0.01 1" solimp="0.99 0.99 0.01"'
-PAD_OBJECT_CONTACT = 'solref="0.01 1" solimp="0.97 0.99 0.01"'
-BASE_OBJECT_CONTACT = OBJECT_CONTACT
-# Contact of each hand collider with an object; the pads' is the default.
-_HAND_CONTACT = {HAND_BASE_GEOM: BASE_OBJECT_CONTACT}
+
+def _vec(v) -> str:
+  return " ".join(f"{float(x):.10g}" for x in v)
 
 
-def hand_pairs(geom: str, hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
-  """Pairs of an object geom (``*_col`` class) with the hand's colliders.
+@dataclasses.dataclass(frozen=True)
+class Surface:
+  """A collider's contact parameters in the original scene.
 
-  By default all three (base and both pads): the complete list a learned
-  policy needs, since it can bring any side of the hand to any object.
+  Attributes:
+    condim: contact dimensionality (3: sliding friction; 4: and torsional).
+    friction: sliding, torsional and rolling coefficients.
+    solref: (time constant, damping ratio) of the contact's reference.
+    solimp: (dmin, dmax, width) of its impedance.
+    margin: distance (m) at which the contact becomes active.
   """
-  return tuple((geom, g, _HAND_CONTACT.get(g, PAD_OBJECT_CONTACT))
-               for g in hand_geoms)
+
+  condim: int = 3
+  friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+  solref: tuple[float, float] = (0.02, 1.0)
+  solimp: tuple[float, float, float] = (0.9, 0.95, 0.001)
+  margin: float = 0.0
 
 
-def all_hand_pairs(geoms, contact: str | None = None
+# The original's colliders: MuJoCo's defaults (the table, the gripper-base
+# mesh), Meta-world's object classes (``*_col``), the pads and the claws.
+MUJOCO_DEFAULT = Surface()
+OBJECT = Surface(solref=(0.01, 1.0), solimp=(0.99, 0.99, 0.01))
+PAD = Surface(condim=4, friction=(2.0, 0.1, 0.002), solref=(0.01, 1.0),
+              solimp=(0.95, 0.99, 0.01), margin=0.001)
+CLAW = Surface(condim=4, solimp=(0.8, 0.9, 0.01), margin=0.001)
+HAND_SURFACES = {HAND_BASE_GEOM: MUJOCO_DEFAULT, RIGHT_PAD_GEOM: PAD,
+                 LEFT_PAD_GEOM: PAD, RIGHT_CLAW_GEOM: CLAW,
+                 LEFT_CLAW_GEOM: CLAW}
+
+
+def contact(a: Surface, b: Surface) -> str:
+  """``<pair>`` attributes for colliders ``a`` and ``b`` as MuJoCo mixes two
+  geoms of equal priority and solmix: condim, friction and margin the
+  larger, solref and solimp the mean."""
+  mean = lambda x, y: tuple((p + q) / 2.0 for p, q in zip(x, y))
+  slide, torsion, roll = (max(p, q) for p, q in zip(a.friction, b.friction))
+  return (f'condim="{max(a.condim, b.condim)}" '
+          f'friction="{_vec((slide, slide, torsion, roll, roll))}" '
+          f'solref="{_vec(mean(a.solref, b.solref))}" '
+          f'solimp="{_vec(mean(a.solimp, b.solimp))}" '
+          f'margin="{max(a.margin, b.margin):.10g}"')
+
+
+def hand_contact(hand_geom: str, surface: Surface = OBJECT) -> str:
+  """The pair attributes of hand collider ``hand_geom`` and an object.
+
+  The gripper base uses the object's own values: mixing the original base
+  mesh's MuJoCo defaults (solref 0.015, solimp 0.945 0.97) lets the
+  box-shaped base slide through the window handle when the mocap runs far
+  ahead, where the original's mesh holds with ~2 cm penetration.
+  """
+  if hand_geom == HAND_BASE_GEOM:
+    return contact(surface, surface)
+  return contact(HAND_SURFACES[hand_geom], surface)
+
+
+def hand_pairs(geom: str, surface: Surface = OBJECT,
+               hand_geoms=HAND_GEOMS) -> tuple[tuple[str, ...], ...]:
+  """Pairs of an object geom of ``surface`` with the hand's colliders.
+
+  By default all five (base, both pads, both claws): the complete list a
+  learned policy needs, since it can bring any side of the hand to any
+  object.
+  """
+  return tuple((geom, g, hand_contact(g, surface)) for g in hand_geoms)
+
+
+def all_hand_pairs(geoms, surface: Surface = OBJECT
                    ) -> tuple[tuple[str, ...], ...]:
   """:func:`hand_pairs` of each geom in ``geoms``: every hand collider
-  against every one of them (``contact`` overrides the pair attributes)."""
-  pairs = tuple(p for g in geoms for p in hand_pairs(g))
-  if contact is None:
-    return pairs
-  return tuple((a, b, contact) for a, b, _ in pairs)
+  against every one of them."""
+  return tuple(p for g in geoms for p in hand_pairs(g, surface))
 
 
+# Object-object contact of two Meta-world object colliders.
+OBJECT_CONTACT = contact(OBJECT, OBJECT)
 # The pads against the table plane: the finger tips come within millimetres
 # of it when the hand is at the mocap floor, and below it when pushed down.
-PAD_TABLE_CONTACT = 'solref="0.015 1" solimp="0.925 0.97 0.0055"'
-PAD_TABLE_PAIRS = tuple((pad, TABLE_GEOM, PAD_TABLE_CONTACT)
-                        for pad in FINGER_GEOMS)
+# The claws' bottoms are flush with the pads', so the pads hold both up.
+# Natively the claws bear on the table too; with claw-table pairs our replay
+# of sweep-into's expert (the fingers drag on the table) parted from native
+# by 1.9 cm (hand) and 2.3 cm (puck) at step 50, against 0.6 and 1.0 without.
+PAD_TABLE_PAIRS = tuple((g, TABLE_GEOM, contact(PAD, MUJOCO_DEFAULT))
+                        for g in PAD_GEOMS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,10 +182,6 @@ class TaskModel:
   worldbody: str
   contact_pairs: tuple[tuple[str, ...], ...] = ()
   defaults: str = ""
-
-
-def _vec(v) -> str:
-  return " ".join(f"{float(x):.10g}" for x in v)
 
 
 # Downward force (N) on the hand slides standing for the arm's weight on the
@@ -352,28 +405,25 @@ def _gripper_xml(pad_mass: float = FINGER_PART_MASS) -> str:
       <body name="rightclaw" pos="0 -0.05 0">
         <joint name="r_close" type="slide" axis="0 1 0" range="0 0.04"
                armature="100" damping="1000"/>
-        <geom name="rightclaw_it" type="box" size="0.045 0.003 0.015"
+        <geom name="{RIGHT_CLAW_GEOM}" type="box" size="0.045 0.003 0.015"
               mass="{FINGER_PART_MASS}" rgba="1 1 1 1"/>
         <site name="rightEndEffector" pos="0.045 0 0" size="0.01"
               rgba="1 0 0 1"/>
         <body name="rightpad" pos="0 0.003 0">
-          <geom name="{RIGHT_PAD_GEOM}" type="box" pos="0 -0.0015 0"
-                size="0.045 0.0045 0.015" mass="{pad_mass}" friction="2 0.1 0.002"
-                solimp="0.95 0.99 0.01" solref="0.01 1" rgba="1 1 1 0.3"/>
+          <geom name="{RIGHT_PAD_GEOM}" type="box" size="0.045 0.003 0.015"
+                mass="{pad_mass}" rgba="1 1 1 0.3"/>
         </body>
       </body>
       <body name="leftclaw" pos="0 0.05 0">
         <joint name="l_close" type="slide" axis="0 1 0" range="-0.03 0"
                armature="100" damping="1000"/>
-        <geom name="leftclaw_it" type="box" size="0.045 0.003 0.015"
+        <geom name="{LEFT_CLAW_GEOM}" type="box" size="0.045 0.003 0.015"
               mass="{FINGER_PART_MASS}" rgba="0 1 1 1"/>
         <site name="leftEndEffector" pos="0.045 0 0" size="0.01"
               rgba="1 0 0 1"/>
         <body name="leftpad" pos="0 -0.003 0">
-          <geom name="{LEFT_PAD_GEOM}" type="box" pos="0 0.0015 0"
-                size="0.045 0.0045 0.015" mass="{pad_mass}"
-                friction="2 0.1 0.002" solimp="0.95 0.99 0.01"
-                solref="0.01 1" rgba="0 1 1 0.3"/>
+          <geom name="{LEFT_PAD_GEOM}" type="box" size="0.045 0.003 0.015"
+                mass="{pad_mass}" rgba="0 1 1 0.3"/>
         </body>
       </body>"""
 

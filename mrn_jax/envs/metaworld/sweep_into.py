@@ -114,25 +114,17 @@ def sweep_into_reward(obs, action, tcp, left_pad_y, right_pad_y, obj_init_pos,
 
 
 _TABLE_TOP = ("top_front", "top_left", "top_right", "top_back")
-# Contact parameters: MuJoCo's mix of the original geoms' (condim, friction the
-# larger; solref, solimp the mean). Puck: condim 4, friction 1 0.1 0.002,
-# solref 0.01 1, solimp 0.99 0.99 0.01; pads: condim 4, friction 2 0.1 0.002,
-# solref 0.01 1, solimp 0.95 0.99 0.01; table: MuJoCo defaults.
-_PUCK_PAD = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.01 1" '
-             'solimp="0.97 0.99 0.01"')
-_PUCK_TABLE = ('condim="4" friction="1 1 0.1 0.002 0.002" solref="0.015 1" '
-               'solimp="0.945 0.97 0.0055"')
-_PAD_TABLE = ('condim="4" friction="2 2 0.1 0.002 0.002" solref="0.015 1" '
-              'solimp="0.925 0.97 0.0055"')
-_PUCK_BASE = ('condim="4" friction="1 1 0.1 0.002 0.002" solref="0.015 1" '
-              'solimp="0.945 0.97 0.0055"')
+# The puck's collider (class objGeom_col); each pair's attributes are
+# MuJoCo's mix of its two colliders'.
+_PUCK = scene.Surface(condim=4, friction=(1.0, 0.1, 0.002), solref=(0.01, 1.0),
+                      solimp=(0.99, 0.99, 0.01))
+_PUCK_TABLE = scene.contact(_PUCK, scene.MUJOCO_DEFAULT)
 _PAIRS = (
     tuple(("objGeom", top, _PUCK_TABLE)
           for top in _TABLE_TOP + (scene.TABLE_GEOM,)) +
-    tuple(("objGeom", pad, _PUCK_PAD) for pad in scene.FINGER_GEOMS) +
-    (("objGeom", scene.HAND_BASE_GEOM, _PUCK_BASE),) +
-    tuple((pad, top, _PAD_TABLE) for pad in scene.FINGER_GEOMS
-          for top in _TABLE_TOP + (scene.TABLE_GEOM,)))
+    scene.hand_pairs("objGeom", _PUCK) +
+    tuple((pad, top, scene.contact(scene.PAD, scene.MUJOCO_DEFAULT))
+          for pad in scene.PAD_GEOMS for top in _TABLE_TOP + (scene.TABLE_GEOM,)))
 
 
 class SweepInto(base.SawyerEnv):
