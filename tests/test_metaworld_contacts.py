@@ -374,10 +374,9 @@ def _mixed(a, b):
 
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_hand_pairs_mix_the_originals_surfaces(task):
-  """Every pair of a finger collider with an object or the table has the
+  """Every pair of a hand collider with an object or the table has the
   attributes MuJoCo gives the original's two geoms (before
-  ``soften_as_elliptic``); the gripper base meets objects with the
-  object's own values (``scene.hand_contact``)."""
+  ``soften_as_elliptic``), the gripper base's MuJoCo defaults included."""
   native = _native()
   surfaces = native["tasks"][task]
   objects = {json.dumps(s, sort_keys=True) for s in surfaces["objects"].values()}
@@ -394,10 +393,9 @@ def test_hand_pairs_mix_the_originals_surfaces(task):
       continue
     (hand_geom,), (other,) = hand, names - hand
     other_surface = surfaces["table"] if other in tables else obj
-    if hand_geom == scene.HAND_BASE_GEOM:
-      expected = _mixed(other_surface, other_surface)
-    else:
-      expected = _mixed(native["fingers"][hand_geom], other_surface)
+    hand_surface = (surfaces["hand_base"] if hand_geom == scene.HAND_BASE_GEOM
+                    else native["fingers"][hand_geom])
+    expected = _mixed(hand_surface, other_surface)
     got = {"condim": int(model.pair_dim[k]), "friction": model.pair_friction[k],
            "solref": model.pair_solref[k], "solimp": model.pair_solimp[k][:3],
            "margin": float(model.pair_margin[k])}

@@ -125,13 +125,10 @@ def contact(a: Surface, b: Surface) -> str:
 def hand_contact(hand_geom: str, surface: Surface = OBJECT) -> str:
   """The pair attributes of hand collider ``hand_geom`` and an object.
 
-  The gripper base uses the object's own values: mixing the original base
-  mesh's MuJoCo defaults (solref 0.015, solimp 0.945 0.97) lets the
-  box-shaped base slide through the window handle when the mocap runs far
-  ahead, where the original's mesh holds with ~2 cm penetration.
+  MuJoCo's mix of the original collider's surface (:data:`HAND_SURFACES`;
+  the gripper base has MuJoCo's defaults) with the object's, as the
+  original computes for the same two geoms.
   """
-  if hand_geom == HAND_BASE_GEOM:
-    return contact(surface, surface)
   return contact(HAND_SURFACES[hand_geom], surface)
 
 
