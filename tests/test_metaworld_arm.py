@@ -7,6 +7,8 @@ weight. A free hand (``hand = "free"``) sits at its sag at once. Native MuJoCo
 on the composed scene from our settled reset; no compile.
 """
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -96,3 +98,30 @@ def test_an_unknown_hand_is_refused():
   config.hand = "arms"
   with pytest.raises(ValueError, match="hand must be"):
     TASKS["button-press"](config)
+
+
+def _weld_timeconst(env):
+  model = env.mj_model
+  (weld,) = [e for e in range(model.neq)
+             if model.eq_type[e] == mujoco.mjtEq.mjEQ_WELD]
+  return float(model.eq_solref[weld][0])
+
+
+def test_the_reference_harness_varies_the_arms_weld():
+  """``compare.py sensitivity`` changes each side's hand-to-mocap time
+  constant; on the arm (the default) each of its variants of ours must
+  compile to a weld of another time constant."""
+  import importlib.util  # pylint: disable=import-outside-toplevel
+  path = os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks",
+                      "metaworld_reference", "compare.py")
+  spec = importlib.util.spec_from_file_location("mw_compare", path)
+  compare = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(compare)
+  assert _weld_timeconst(_arm_env("button-press")) == pytest.approx(0.02)
+  seen = set()
+  for _, overrides in compare.our_variants():
+    config = base.default_config()
+    for field, value in overrides:
+      config[field] = value
+    seen.add(round(_weld_timeconst(TASKS["button-press"](config)), 6))
+  assert seen == {0.018, 0.02, 0.022}

@@ -25,7 +25,8 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
       matched resets, goal hidden, on ours and on native.
   python benchmarks/metaworld_reference/compare.py sensitivity --task T --workdir RUN
       The same policy on small changes of each side (native: a longer hand
-      reset, the weld's time constant 10% off; ours: the connect's 10% off):
+      reset, the weld's time constant 10% off; ours: the weld's 10% off, or
+      with --ours hand=free the connect's):
       success, and the share of resets with the same outcome as native.
 
 Each command prints a markdown table and writes it as JSON (``--out``).
@@ -397,9 +398,24 @@ NATIVE_VARIANTS = (("native", ()),
                    ("native, hand reset 100 iterations", ("--reset_steps", "100")),
                    ("native, weld 0.018 s", ("--weld_timeconst", "0.018")),
                    ("native, weld 0.022 s", ("--weld_timeconst", "0.022")))
-OUR_VARIANTS = (("ours", ()),
-                ("ours, connect 0.025 s", (("hand_weld_timeconst", 0.025),)),
-                ("ours, connect 0.030 s", (("hand_weld_timeconst", 0.030),)))
+# Ours: the time constant that ties the hand to its mocap, 10% off either
+# way; on the arm its weld (the original's 0.02 s, as native's variants), on
+# the free hand its connect (0.0275 s).
+OUR_VARIANTS = {
+    "arm": (("ours", ()),
+            ("ours, weld 0.018 s", (("arm_weld_timeconst", 0.018),)),
+            ("ours, weld 0.022 s", (("arm_weld_timeconst", 0.022),))),
+    "free": (("ours", ()),
+             ("ours, connect 0.025 s", (("hand_weld_timeconst", 0.025),)),
+             ("ours, connect 0.030 s", (("hand_weld_timeconst", 0.030),))),
+}
+
+
+def our_variants():
+  """The variants of ours for the hand that ``--ours`` selects."""
+  from mrn_jax.envs.metaworld import base  # pylint: disable=import-outside-toplevel
+  hand = dict(OUR_OVERRIDES).get("hand", base.default_config().hand)
+  return OUR_VARIANTS[hand]
 
 
 def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
@@ -417,7 +433,7 @@ def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
                  os.path.join(tmp, "v.npy"), *flags)
       outcomes[name] = np.load(out)["success"] > 0
     act = policy_export.numpy_policy(weights)
-    for name, overrides in OUR_VARIANTS:
+    for name, overrides in our_variants():
       _, success = our_closed_loop(task, vectors, act, False,
                                    overrides=overrides)
       outcomes[name] = success > 0

@@ -92,6 +92,7 @@ def default_config() -> config_dict.ConfigDict:
       hand_axis_mass=(0.2, 0.2, 2.3),
       hand_damping=0.0,
       hand_weld_timeconst=0.0275,  # the arm's lag (scene.compose_xml)
+      arm_weld_timeconst=arm.WELD_TIMECONST,  # s: "arm"'s weld to the mocap
       arm_load=scene.ARM_LOAD,  # N down on the hand: the arm's weight
       arm_reach=True,  # the hand stops where the arm's reach ends (scene.ARM_REACH_*)
       solver_iterations=None,  # Newton iterations; None: the task's SOLVER_ITERATIONS (the original: 50)
@@ -147,6 +148,7 @@ class SawyerEnv(mjx_env.MjxEnv):
         hand_axis_mass=tuple(self._config.hand_axis_mass),
         hand_damping=float(self._config.hand_damping),
         weld_timeconst=float(self._config.hand_weld_timeconst),
+        arm_weld_timeconst=float(self._config.arm_weld_timeconst),
         iterations=self.solver_iterations,
         ls_iterations=int(self._config.solver_ls_iterations),
         cone=str(self._config.solver_cone),

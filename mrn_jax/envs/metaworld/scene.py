@@ -3,13 +3,15 @@
 Written for MJX from the dimensions of Meta-world's ``scene/basic_scene.xml``
 and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
 
-* The arm is left out. The ``hand`` body hangs on three world-aligned slide
-  joints (``hand_x/y/z``, qpos = displacement from ``HAND_ORIGIN``) and is
-  pulled to the ``mocap`` body by a ``connect`` equality (``solref``
-  time constant 0.0275 s where the original weld has 0.02: it stands for the
-  arm's lag, see :func:`compose_xml`; the arm's weight on the weld is
-  ``ARM_LOAD``, applied by the env). Its orientation is fixed at the original
-  ``mocap_quat`` (1, 0, 1, 0)/sqrt(2), so the hand frame, the claws, pads and
+* The hand: in the tasks' default config (``hand = "arm"``) it ends the
+  original's 7-joint Sawyer chain (:mod:`mrn_jax.envs.metaworld.arm`),
+  welded to the ``mocap`` body as in the original. With ``hand = "free"`` the arm is left out: the
+  ``hand`` body hangs on three world-aligned slide joints (``hand_x/y/z``,
+  qpos = displacement from ``HAND_ORIGIN``), pulled to the mocap by a
+  ``connect`` equality (time constant 0.0275 s for the arm's lag,
+  :func:`compose_xml`) and down by the arm's weight (``ARM_LOAD``, applied
+  by the env). Either way its orientation is the original ``mocap_quat``
+  (1, 0, 1, 0)/sqrt(2), so the hand frame, the claws, pads and
   end-effector sites sit where the original puts them (hand local x points
   down, local y is world y, local z is world x).
 * Fingers: ``rightclaw``/``leftclaw`` on slides ``r_close`` (0..0.04) and
@@ -244,7 +246,8 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
                 iterations: int = 4, ls_iterations: int = 8,
                 weld_timeconst: float = 0.0275, cone: str = "pyramidal",
                 reach_timeconst: float | None = None,
-                hand: str = "free") -> str:
+                hand: str = "free",
+                arm_weld_timeconst: float = arm.WELD_TIMECONST) -> str:
   """The full MJCF string of the scene with ``task``'s objects.
 
   Args:
@@ -272,8 +275,10 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     hand: ``"free"``, the hand on three slides (above; ``hand_axis_mass``,
       ``hand_damping``, ``weld_timeconst`` and ``reach_timeconst`` stand in
       for the arm), or ``"arm"``, the hand at the end of the original's
-      7-joint arm (:mod:`arm`) on the original's weld (time constant 0.02 s,
-      torquescale 5); those four arguments are then unused.
+      7-joint arm (:mod:`arm`) on the original's weld (torquescale 5);
+      those four arguments are then unused.
+    arm_weld_timeconst: the ``"arm"`` weld's time constant (s); the
+      original's is 0.02.
 
   Returns:
     MJCF text that ``mujoco.MjModel.from_xml_string`` compiles.
@@ -307,7 +312,7 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     equality = (f'<weld body1="mocap" body2="hand" '
                 f'relpose="{_vec(arm.WELD_RELPOSE)}" '
                 f'torquescale="{arm.WELD_TORQUESCALE:.10g}" '
-                f'solref="{arm.WELD_TIMECONST:.10g} 1"/>')
+                f'solref="{float(arm_weld_timeconst):.10g} 1"/>')
   else:
     hand_xml = f"""<body name="hand" pos="{origin}" quat="{quat}">
       <joint name="hand_x" type="slide" damping="{hand_damping}"
