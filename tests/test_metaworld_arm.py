@@ -41,7 +41,7 @@ def _settle_offsets_mm(task, steps):
   env = _arm_env(task)
   model = env.mj_model
   data = mujoco.MjData(model)
-  qpos, qvel = (np.asarray(x) for x in env._settled_hand)  # pylint: disable=protected-access
+  qpos, qvel = (np.asarray(x) for x in env.settled_hand)
   data.qpos[:len(qpos)] = qpos
   data.qvel[:len(qvel)] = qvel
   data.mocap_pos[0] = env.HAND_INIT_POS
@@ -80,7 +80,7 @@ def test_a_free_hand_does_not_swing():
   config.hand = "free"
   env = TASKS["button-press"](config)
   assert env.mj_model.njnt < _arm_env("button-press").mj_model.njnt
-  qvel = np.asarray(env._settled_hand[1])  # pylint: disable=protected-access
+  qvel = np.asarray(env.settled_hand[1])
   assert np.abs(qvel[:3]).max() < 1e-3
 
 

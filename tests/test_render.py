@@ -62,7 +62,7 @@ def test_no_gl_context_says_what_to_install(monkeypatch):
 def test_metaworld_frames_show_the_hand_the_box_and_the_goal():
   env = envs.make("button-press")
   reset = np.array(env.mj_model.qpos0)
-  reset[:7] = np.asarray(env._settled_hand[0])[:7]  # pylint: disable=protected-access
+  reset[:7] = np.asarray(env.settled_hand[0])[:7]
   qpos = np.stack([reset] * 2)  # the arm at its reset pose, in view
   qpos[1, 1:4] += (0.1, -0.1, 0.1)  # the arm's joints j1..j3
   still, hand_moved = render.frames("button-press", qpos, **SMALL)

@@ -10,6 +10,9 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
       (b) Meta-world's v3 experts closed-loop on 50 matched resets, goal
       visible: return and success on each side, and the mean reward per
       step in spans of the episode (where the returns part).
+      --native_multiccd: the native side with MuJoCo's multi-point convex
+      collisions (one contact point between two flat cylinder faces is
+      what rolls the native hammer in its grasp).
   python benchmarks/metaworld_reference/compare.py speed [--tasks ...]
       Env steps/s: ours (``mrn_jax.envs.metaworld.benchmark``, 4 and 64
       envs, jitted scan of random actions) and native (one core, process
@@ -191,16 +194,17 @@ class ExpertPipe:
     self.proc.wait()
 
 
-def experts_table(tasks, venv, resets, seed, trace=None):
+def experts_table(tasks, venv, resets, seed, trace=None, native_flags=()):
   """``trace``: a path prefix; writes ``<trace>.<task>.npz`` with both
-  sides' rewards and frames (obs[:18]) of every step of every reset."""
+  sides' rewards and frames (obs[:18]) of every step of every reset;
+  ``native_flags``: extra options of ``native.py expert``."""
   rows = []
   for task in tasks:
     vectors = matched_vectors(task, resets, seed)
     with tempfile.TemporaryDirectory() as tmp:
       np.save(os.path.join(tmp, "v.npy"), vectors)
       run_native(venv, "expert", task, os.path.join(tmp, "native.npz"),
-                 "--vectors", os.path.join(tmp, "v.npy"))
+                 "--vectors", os.path.join(tmp, "v.npy"), *native_flags)
       native = np.load(os.path.join(tmp, "native.npz"))
       native = {k: native[k] for k in native.files}
     pipe = ExpertPipe(venv, task)
@@ -475,6 +479,9 @@ def main(argv=None):
   parser.add_argument("--trace", metavar="PREFIX",
                       help="experts: write every step of both sides to "
                       "PREFIX.<task>.npz")
+  parser.add_argument("--native_multiccd", action="store_true",
+                      help="experts: MuJoCo's multi-point convex collisions "
+                      "on the native side (native.py expert --multiccd)")
   parser.add_argument("--ours", type=parse_override, action="append",
                       default=[], metavar="FIELD=VALUE",
                       help="a field of our tasks' config, for every table "
@@ -491,7 +498,7 @@ def main(argv=None):
     print_replay(rows)
   elif args.command == "experts":
     rows = experts_table(args.tasks, args.venv, args.resets, args.seed,
-                         args.trace)
+                         args.trace, ("--multiccd",) * args.native_multiccd)
     print_experts(rows)
   elif args.command == "speed":
     rows = speed_table(args.tasks, args.venv)

@@ -13,10 +13,12 @@ Commands:
       T steps each, with the native trajectory of every sequence: hand
       (obs[0:3]), gripper opening (obs[3]), object block (obs[4:18]), reward
       and success, at steps 0..T.
-  expert TASK OUT.npz --vectors V.npy [--steps T]
+  expert TASK OUT.npz --vectors V.npy [--steps T] [--multiccd]
       The expert, closed-loop, on the given task vectors: success, rewards
       and frames of each episode (goal visible, as the
-      experts need).
+      experts need). ``--multiccd`` turns on MuJoCo's multi-point convex
+      collisions, so that two flat faces of cylinders (hammer's head discs
+      and the nail's head) meet in several points instead of one.
   serve TASK
       Reads batches of observations on stdin and writes the expert's actions
       for each on stdout (each array framed as an 8-byte length and its
@@ -153,8 +155,10 @@ def record(task, out, resets, steps, seed, vectors=None):
   print(f"{task}: {resets} resets x {steps} steps -> {out}", flush=True)
 
 
-def expert(task, out, vectors, steps):
+def expert(task, out, vectors, steps, multiccd=False):
   env = make_env(task)
+  if multiccd:
+    env.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
   policy = EXPERTS[task]()
   runs = [rollout(env, v, policy=policy, steps=steps) for v in vectors]
   np.savez_compressed(out, success=np.array([r[3].max() for r in runs]),
@@ -342,6 +346,7 @@ def main(argv=None):
   p.add_argument("out")
   p.add_argument("--vectors", required=True)
   p.add_argument("--steps", type=int, default=EPISODE)
+  p.add_argument("--multiccd", action="store_true")
   p = sub.add_parser("serve")
   p.add_argument("task", choices=sorted(EXPERTS))
   p = sub.add_parser("speed")
@@ -371,7 +376,8 @@ def main(argv=None):
     record(args.task, args.out, args.resets, args.steps, args.seed,
            None if args.vectors is None else np.load(args.vectors))
   elif args.command == "expert":
-    expert(args.task, args.out, np.load(args.vectors), args.steps)
+    expert(args.task, args.out, np.load(args.vectors), args.steps,
+           args.multiccd)
   elif args.command == "serve":
     serve(args.task)
   elif args.command == "speed":

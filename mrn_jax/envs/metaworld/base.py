@@ -417,6 +417,12 @@ class SawyerEnv(mjx_env.MjxEnv):
     return self._xml
 
   @property
+  def settled_hand(self):
+    """The hand's and fingers' (qpos, qvel) after the hand reset, as every
+    reset starts them (``hand_reset = "precomputed"``)."""
+    return self._settled_hand
+
+  @property
   def solver_iterations(self) -> int:
     """Newton iterations: the config's, or the task's own when it is None."""
     value = self._config.solver_iterations
