@@ -56,10 +56,17 @@ def test_reset_and_steps_are_finite(rollouts):
   assert (out["obs"][..., 36:] == 0).all()
 
 
+# Meta-world's v3 expert's success on the original, 50 matched resets
+# (``benchmarks/metaworld_reference/compare.py experts``): where it is below
+# 1, ours is held to it, less 0.1 for the sampling noise of 20 resets.
+NATIVE_EXPERT_SUCCESS = {"door-open": 0.98, "sweep-into": 0.88, "hammer": 1.0}
+
+
 def test_scripted_policy_solves_task(rollouts):
   out = rollouts(SCRIPTED)
   success_rate = out["success"].max(axis=0).mean()
-  assert success_rate >= 0.9, (rollouts.name, success_rate)
+  floor = min(0.9, NATIVE_EXPERT_SUCCESS[rollouts.name] - 0.1)
+  assert success_rate >= floor, (rollouts.name, success_rate)
 
 
 def test_random_policy_does_not(rollouts):
