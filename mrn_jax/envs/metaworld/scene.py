@@ -160,8 +160,8 @@ OBJECT_CONTACT = contact(OBJECT, OBJECT)
 # Natively the claws bear on the table too; with claw-table pairs our replay
 # of sweep-into's expert (the fingers drag on the table) parted from native
 # by 1.9 cm (hand) and 2.3 cm (puck) at step 50, against 0.6 and 1.0 without.
-PAD_TABLE_PAIRS = tuple((g, TABLE_GEOM, contact(PAD, MUJOCO_DEFAULT))
-                        for g in PAD_GEOMS)
+PAD_TABLE_CONTACT = contact(PAD, MUJOCO_DEFAULT)
+PAD_TABLE_PAIRS = tuple((g, TABLE_GEOM, PAD_TABLE_CONTACT) for g in PAD_GEOMS)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -123,7 +123,7 @@ _PAIRS = (
     tuple(("objGeom", top, _PUCK_TABLE)
           for top in _TABLE_TOP + (scene.TABLE_GEOM,)) +
     scene.hand_pairs("objGeom", _PUCK) +
-    tuple((pad, top, scene.contact(scene.PAD, scene.MUJOCO_DEFAULT))
+    tuple((pad, top, scene.PAD_TABLE_CONTACT)
           for pad in scene.PAD_GEOMS for top in _TABLE_TOP + (scene.TABLE_GEOM,)))
 
 
