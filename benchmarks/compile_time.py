@@ -36,7 +36,7 @@ from experiments.configs import {algo} as variant
 from mrn_jax import train
 config = variant.get_config({name!r})
 config.progress_bar = False
-trainer = train.Trainer(config)
+trainer = train.make_trainer(config)
 ts = trainer.init_run_state()
 out = {{}}
 env = trainer.env

@@ -52,7 +52,7 @@ def mrn_config(num_seeds: int, smoke: bool):
 def bench_mrn(results: dict, num_seeds: int, smoke: bool, rounds: int):
   from mrn_jax import train
   config = mrn_config(num_seeds, smoke)
-  trainer = train.Trainer(config)
+  trainer = train.make_trainer(config)
   ts = trainer.init_run_state()
   name = f"mrn/{config.task}/seeds_{num_seeds}"
   start = time.perf_counter()

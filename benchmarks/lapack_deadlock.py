@@ -87,7 +87,7 @@ def _build(name: str, hidden: tuple[int, ...]):
     from experiments.configs import mrn
     from mrn_jax import train
     c = mrn.get_config("probe")  # later sessions query nothing, same program
-    trainer = train.Trainer(c)
+    trainer = train.make_trainer(c)
     box = {"ts": trainer.init_state(jax.random.key(0))}
     for _ in range(2):  # seed and unsupervised chunks fill the buffer
       box["ts"], _ = trainer.train_chunk(box["ts"])

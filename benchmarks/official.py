@@ -45,7 +45,7 @@ Rows:
   the meta step alone, less work than the official call: compare like with
   like in ``bilevel_full``.
 * ``bilevel_full``: the same official call against ours doing what it does:
-  ``mrn_jax.pbrl_trainer.bilevel_sac_step``, the trainer's own bilevel step
+  ``mrn_jax.reward_hooks.bilevel_sac_step``, the trainer's own bilevel step
   (``meta_update``, then one SAC critic step and ``finish_update`` on the
   new reward, bootstrap inside) less the trainer's replay sample;
   ``bilevel_full_bf16`` the same with bf16 matmuls. The buffer relabel that both
@@ -461,14 +461,15 @@ def ours_meta(size, matmul_dtype="float32"):
 
 
 def ours_bilevel_full(size, matmul_dtype="float32"):
-  """Our whole bilevel step, ``pbrl_trainer.bilevel_sac_step`` (meta_update,
+  """Our whole bilevel step, ``reward_hooks.bilevel_sac_step`` (meta_update,
   then one SAC step on the new reward; the trainer's step less its replay
   sample and relabel), on run.py's problem and its 10 pairs."""
   # pylint: disable=import-outside-toplevel
-  from mrn_jax import pbrl_trainer, reward
+  from mrn_jax import reward
+  from mrn_jax.offpolicy import reward_hooks
   agent, state, batch, learner = ours._update_problem(size, matmul_dtype)
   optimizer = reward.make_reward_optimizer(3e-4)
-  step = jax.jit(lambda rp, ro, st, b, p, k: pbrl_trainer.bilevel_sac_step(
+  step = jax.jit(lambda rp, ro, st, b, p, k: reward_hooks.bilevel_sac_step(
       agent, optimizer, rp, ro, st, b, p, *jax.random.split(k),
       inner_lr=5e-4, outer_weight=0.1))
   args = (learner.params, learner.opt_state, state, batch,

@@ -36,7 +36,7 @@ def main(argv=None) -> dict:
   import numpy as np  # pylint: disable=g-import-not-at-top
   from mrn_jax import envs, render  # pylint: disable=g-import-not-at-top
   sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-  import run  # benchmarks/run.py, beside this script # pylint: disable=g-import-not-at-top
+  import timing as run  # benchmarks/timing.py, beside this script # pylint: disable=g-import-not-at-top
 
   qpos0 = envs.make(args.task).mj_model.qpos0
   rng = np.random.default_rng(0)

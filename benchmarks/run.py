@@ -13,8 +13,6 @@ timing is the median of several repeats measured in this one run, so ratios
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
 import sys
 import time
 
@@ -22,35 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def median_time(fn, repeats: int) -> float:
-  """Median wall time of ``fn()`` (which must block) over ``repeats`` calls."""
-  times = []
-  for _ in range(repeats):
-    start = time.perf_counter()
-    fn()
-    times.append(time.perf_counter() - start)
-  return statistics.median(times)
-
-
-def write_json(path: str, results: dict) -> None:
-  """Writes ``results`` as sorted, indented JSON to ``path`` if it is set."""
-  if path:
-    with open(path, "w") as f:
-      json.dump(results, f, indent=1, sort_keys=True)
-
-
-def compiled_flops(compiled) -> float:
-  """XLA's FLOP count of one call of a compiled program."""
-  cost = compiled.cost_analysis()
-  if isinstance(cost, (list, tuple)):
-    cost = cost[0]
-  return float(cost.get("flops", float("nan")))
-
-
-def flops_of(jitted, *args) -> float:
-  """XLA's FLOP count of one call of a jitted function."""
-  return compiled_flops(jitted.lower(*args).compile())
+from timing import flops_of, median_time, write_json  # beside this script
 
 
 def matmul_rate(repeats: int, rows: int = 1024, inner: int = 1024,

@@ -42,7 +42,7 @@ def make_trainer(algo: str, task: str, num_seeds: int):
   config.update_to_data = 1.0  # one update per env step
   config.num_seeds = num_seeds
   config.progress_bar = False
-  return train.Trainer(config)
+  return train.make_trainer(config)
 
 
 def chunk_times(algo, task, seeds, rounds, results):
@@ -140,8 +140,8 @@ def main(argv=None):
     chunk_times(args.algo, args.task, seeds, args.rounds, results)
   reset_cost(args.task, seeds, args.rounds, results)
   sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-  import run  # benchmarks/run.py, beside this script
-  run.write_json(args.out, results)
+  import timing  # benchmarks/timing.py, beside this script
+  timing.write_json(args.out, results)
   return 0
 
 

@@ -39,10 +39,12 @@ import time
 import jax
 import jax.numpy as jnp
 
+from mrn_jax.config import ALGORITHMS
+
 STORED = 100_000  # transitions in the buffer while timing (relabel cost)
 ALGOS = ("sac", "pebble", "mrn")  # benchmarks/run.py's train benchmark
-ALL_ALGOS = ("sac", "pebble", "surf", "rune", "mrn")  # off-policy, by size
-ON_POLICY = ("ppo", "prefppo")  # their own configs, once
+ALL_ALGOS = tuple(a for a, row in ALGORITHMS.items() if not row.on_policy)
+ON_POLICY = tuple(a for a, row in ALGORITHMS.items() if row.on_policy)  # once
 # name: (hidden_dim, batch_size, log_frequency L, num_seed_steps,
 # num_unsup_steps). The 1024×2 update is ~20× dearer, so its chunks are
 # shorter; seed steps (no updates) fill the first episode cheaply.
@@ -77,7 +79,7 @@ class _Run:
     from mrn_jax import train
     self.name = f"{algo}/walker_walk_{size}"
     self.config = config = make_config(algo, size)
-    self.trainer = trainer = train.Trainer(config)
+    self.trainer = trainer = train.make_trainer(config)
     self.times = {"plain": [], "bilevel": [], "session": []}
     ts = trainer.init_state(jax.random.PRNGKey(0))
     start = time.perf_counter()
@@ -170,12 +172,12 @@ class _OnPolicyRun:
 
   def __init__(self, algo: str, results: dict):
     import importlib
-    from mrn_jax.ppo.trainer import PPOTrainer
+    from mrn_jax import train
     self.name = f"{algo}/walker_walk_paper"
     self.config = config = importlib.import_module(
         f"experiments.configs.{algo}").get_config("walker_walk")
     config.progress_bar = False
-    self.trainer = trainer = PPOTrainer(config)
+    self.trainer = trainer = train.make_trainer(config)
     self.times = {"plain": [], "session": []}
     self.ts = ts = trainer.init_run_state()
     start = time.perf_counter()
@@ -284,8 +286,8 @@ def main(argv=None):
   results = {}
   bench_train(results, args.rounds, sizes, algos)
   sys.path.insert(0, here)
-  import run  # benchmarks/run.py, beside this script
-  run.write_json(args.out, results)
+  import timing  # benchmarks/timing.py, beside this script
+  timing.write_json(args.out, results)
   return 0
 
 

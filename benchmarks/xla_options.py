@@ -60,7 +60,8 @@ def _child(repeats: int) -> dict:
   import jax
   import jax.numpy as jnp
   sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-  import run  # benchmarks/run.py: the update problems and timing helpers
+  import run  # benchmarks/run.py: the update problems
+  import timing  # benchmarks/timing.py: FLOP counts
   out = {}
   for size in SIZES:
     s = run.SIZES[size]
@@ -78,7 +79,7 @@ def _child(repeats: int) -> dict:
       t = run.median_time(
           lambda: jax.block_until_ready(compiled(state, tbatch, key)), repeats)
       out[f"update_ms/{size}/{dtype_name}"] = 1e3 * t
-      out[f"update_gflop/{size}/{dtype_name}"] = run.compiled_flops(
+      out[f"update_gflop/{size}/{dtype_name}"] = timing.compiled_flops(
           compiled) / 1e9
       for lib, marker in LIBRARY_MARKERS.items():
         out[f"library_dots/{size}/{dtype_name}/{lib}"] = text.count(marker)

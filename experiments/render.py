@@ -121,12 +121,8 @@ def pick_step(workdir: str, step: int | None) -> int:
 
 
 def _trainer(config):
-  from mrn_jax import config as config_lib  # pylint: disable=g-import-not-at-top
-  if config_lib.algorithm(config).on_policy:
-    from mrn_jax.ppo.trainer import PPOTrainer  # pylint: disable=g-import-not-at-top
-    return PPOTrainer(config)
   from mrn_jax import train  # pylint: disable=g-import-not-at-top
-  return train.Trainer(config)
+  return train.make_trainer(config)
 
 
 @functools.lru_cache(maxsize=4)

@@ -9,7 +9,11 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from mrn_jax.checks import ConfigError, check as _check
+from mrn_jax.checks import positive_int as _positive_int
 from mrn_jax.envs import registry
+from mrn_jax.ppo import config as ppo_config
+from mrn_jax.reward import teachers
 from mrn_jax.reward.selection import FEED_TYPES
 from mrn_jax.rl import networks
 
@@ -20,10 +24,15 @@ class Algorithm:
   of :data:`ALGORITHMS`, the only place the trainer branches on it."""
 
   learns_reward: bool  # from preferences (PbRL); else the true reward
-  on_policy: bool = False  # PPO's trainer (mrn_jax.ppo); else SAC's
+  family: str = "offpolicy"  # the trainer: SAC's (mrn_jax.offpolicy) or "ppo"
   meta: bool = False  # MRN's bilevel step (mrn_jax.meta)
   surf: bool = False  # SURF's semi-supervised, cropped reward training
   rune: bool = False  # RUNE's ensemble-std bonus on the SAC reward
+
+  @property
+  def on_policy(self) -> bool:
+    """Whether the row trains with PPO (:mod:`mrn_jax.ppo`)."""
+    return self.family == "ppo"
 
 
 ALGORITHMS = {
@@ -32,29 +41,12 @@ ALGORITHMS = {
     "surf": Algorithm(learns_reward=True, surf=True),
     "rune": Algorithm(learns_reward=True, rune=True),
     "mrn": Algorithm(learns_reward=True, meta=True),
-    "ppo": Algorithm(learns_reward=False, on_policy=True),  # true reward
-    "prefppo": Algorithm(learns_reward=True, on_policy=True),
+    "ppo": Algorithm(learns_reward=False, family="ppo"),  # true reward
+    "prefppo": Algorithm(learns_reward=True, family="ppo"),
 }
 ALGOS = tuple(ALGORITHMS)
-TEACHERS = ("oracle", "mistake", "noisy", "skip", "myopic", "equal")
+TEACHERS = tuple(teachers.TEACHERS)  # the scripted B-Pref teachers
 HUMAN_TEACHER = "human"  # a person labels in a browser (mrn_jax.human)
-
-
-class ConfigError(ValueError):
-  """A config field has a bad value; the message names the field."""
-
-
-def _check(ok: bool, field: str, message: str):
-  if not ok:
-    raise ConfigError(f"config.{field}: {message}")
-
-
-def _positive_int(config, field: str):
-  value = config
-  for part in field.split("."):
-    value = value[part]
-  _check(isinstance(value, int) and not isinstance(value, bool) and value > 0,
-         field, f"must be a positive integer, got {value!r}")
 
 
 def algorithm(config) -> Algorithm:
@@ -93,8 +85,7 @@ def horizon_users(config) -> list[str]:
   ε jump.
   """
   if algorithm(config).on_policy:
-    from mrn_jax.ppo.config import horizon_users as ppo_users  # lazy: cycle
-    return ppo_users(config)
+    return ppo_config.horizon_users(config)
   if config.replay_capacity == 0:
     return ["replay_capacity=0 (the replay buffer holds num_train_steps "
             "transitions)"]
@@ -118,19 +109,9 @@ def validate(config) -> None:
   if "num_devices" in config:
     _check(isinstance(config.num_devices, int) and config.num_devices >= 0,
            "num_devices", "must be an int >= 0 (0: all local devices)")
-  for field in ("num_envs", "num_train_steps", "batch_size", "eval_frequency",
-                "num_eval_episodes", "log_frequency",
-                "sac.hidden_dim", "sac.hidden_depth",
-                "sac.target_update_period", "sac.actor_update_period"):
+  for field in ("num_envs", "num_train_steps", "eval_frequency",
+                "num_eval_episodes", "log_frequency"):
     _positive_int(config, field)
-  _validate_update_to_data(config)
-  _check(isinstance(config.num_seed_steps, int) and config.num_seed_steps >= 0,
-         "num_seed_steps", f"must be >= 0, got {config.num_seed_steps!r}")
-  _check(config.replay_capacity >= 0, "replay_capacity",
-         f"must be >= 0 (0 means num_train_steps), got {config.replay_capacity}")
-  _check(config.batch_size <= replay_capacity(config), "batch_size",
-         f"{config.batch_size} is larger than the replay buffer "
-         f"({replay_capacity(config)} transitions)")
   _check(config.log_frequency % config.num_envs == 0, "log_frequency",
          f"{config.log_frequency} must be a multiple of num_envs "
          f"({config.num_envs})")
@@ -156,6 +137,29 @@ def validate(config) -> None:
            and math.isfinite(value) and value >= 0, field,
            f"must be a finite number >= 0 (0 disables the watchdog), got "
            f"{value!r}")
+  row = algorithm(config)
+  if row.on_policy:
+    ppo_config.validate_ppo(config, row.learns_reward)
+  else:
+    _validate_offpolicy(config)
+  if row.learns_reward:
+    _validate_pbrl(config, task_config)
+
+
+def _validate_offpolicy(config) -> None:
+  """The SAC family's fields: the learner, its replay buffer and how many
+  updates it runs per env step."""
+  for field in ("batch_size", "sac.hidden_dim", "sac.hidden_depth",
+                "sac.target_update_period", "sac.actor_update_period"):
+    _positive_int(config, field)
+  _validate_update_to_data(config)
+  _check(isinstance(config.num_seed_steps, int) and config.num_seed_steps >= 0,
+         "num_seed_steps", f"must be >= 0, got {config.num_seed_steps!r}")
+  _check(config.replay_capacity >= 0, "replay_capacity",
+         f"must be >= 0 (0 means num_train_steps), got {config.replay_capacity}")
+  _check(config.batch_size <= replay_capacity(config), "batch_size",
+         f"{config.batch_size} is larger than the replay buffer "
+         f"({replay_capacity(config)} transitions)")
   for field in ("discount", "tau"):
     value = config.sac[field]
     _check(0.0 < value <= 1.0, f"sac.{field}", f"must be in (0, 1], got {value}")
@@ -166,11 +170,6 @@ def validate(config) -> None:
   _check(matmul_dtype in networks.MATMUL_DTYPES, "sac.matmul_dtype",
          f"unknown dtype {matmul_dtype!r}; valid: "
          f"{', '.join(networks.MATMUL_DTYPES)}")
-  if is_pbrl(config):
-    _validate_pbrl(config, task_config)
-  if algorithm(config).on_policy:
-    from mrn_jax.ppo.config import validate_ppo  # lazy: it imports this
-    validate_ppo(config)
 
 
 def _validate_update_to_data(config) -> None:

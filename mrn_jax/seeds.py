@@ -2,7 +2,7 @@
 
 With ``num_seeds = S`` the trainer runs seeds ``seed, seed + 1, …,
 seed + S − 1`` together. Every leaf of the
-:class:`~mrn_jax.train.TrainState` gets a leading axis of size S except
+:class:`~mrn_jax.offpolicy.trainer.TrainState` gets a leading axis of size S except
 ``env_steps``: the seeds step in lockstep and share it. So every decision
 that depends on the step alone (the phase of an iteration, when MRN's
 bilevel step is due, when a feedback session is due) stays unbatched under

@@ -70,7 +70,7 @@ def mjx_checks(out: str):
   for task in MJX_TASKS:
     config = mrn.get_config("tiny")
     config.task, config.num_envs, config.num_eval_episodes = task, 2, 2
-    trainer = train.Trainer(config)
+    trainer = train.make_trainer(config)
     one = jax.eval_shape(trainer.init_state, jax.random.PRNGKey(0))
     zeros = lambda tree: jax.tree.map(
         lambda x: jax.numpy.zeros(x.shape, x.dtype), tree)
@@ -96,7 +96,7 @@ def mjx_checks(out: str):
 def main(out: str):
   for name, (num_seeds, seed) in {"seeds": (NUM_SEEDS, 3),
                                   "envs": (1, 4)}.items():
-    trainer = train.Trainer(_config(num_seeds, seed))
+    trainer = train.make_trainer(_config(num_seeds, seed))
     ts, rows = _drive(trainer, trainer.init_run_state())
     np.savez(os.path.join(out, f"{name}.npz"),
              *[np.asarray(x) for x in jax.tree.leaves(jax.device_get(ts))])

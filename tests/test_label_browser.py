@@ -345,7 +345,7 @@ def test_a_tiny_walker_run_is_labelled_in_the_page_and_resumes_from_the_log(
   video = render.video_info(os.path.join(workdir, "videos", "step_1000.mp4"))
   assert video["codec"] == "h264" and video["frames"] == 250  # 1 episode
   assert ("eval/video", 1000) in _image_summaries(os.path.join(workdir, "tb"))
-  template = jax.eval_shape(train.Trainer(config).init_state,
+  template = jax.eval_shape(train.make_trainer(config).init_state,
                             jax.random.PRNGKey(0))  # shapes only
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   final = ckpt.restore_latest(template)

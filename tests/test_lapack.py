@@ -96,7 +96,7 @@ def test_sac_init_and_reset_call_no_lapack():
 @pytest.fixture(scope="module")
 def probe_trainer():
   c = mrn.get_config("probe")
-  trainer = train.Trainer(c)
+  trainer = train.make_trainer(c)
   ts = jax.eval_shape(trainer.init_state, jax.random.key(0))
   return trainer, ts
 

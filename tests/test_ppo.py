@@ -16,9 +16,11 @@ import pytest
 
 from experiments.configs import ppo as ppo_configs
 from mrn_jax import config as config_lib
-from mrn_jax import envs, logger, train
-from mrn_jax.ppo import PPOTrainer, REWARD_FNS, losses, networks
-from mrn_jax.ppo import validate_ppo
+from mrn_jax import chunks, envs, logger, train
+from mrn_jax.ppo import losses, networks
+from mrn_jax.ppo.config import validate_ppo
+from mrn_jax.ppo.rollout import REWARD_FNS
+from mrn_jax.ppo.trainer import PPOTrainer
 from mrn_jax.ppo.rollout import learned_reward
 
 # Module-scoped fixtures: keep this file on one xdist worker.
@@ -123,7 +125,7 @@ def test_running_stats_merge_equals_whole_batch():
 def test_configs_load_and_validate(arg):
   config = ppo_configs.get_config(arg)
   assert config.algo == "ppo"
-  validate_ppo(config)
+  validate_ppo(config, learns_reward=False)
   assert config.task in envs.list_tasks()
 
 
@@ -166,7 +168,7 @@ def test_validate_ppo_names_the_field(field, value, match):
     section = section[p]
   section[leaf] = value
   with pytest.raises(config_lib.ConfigError, match=match):
-    validate_ppo(config)
+    validate_ppo(config, learns_reward=False)
 
 
 def test_clip_schedule_and_reward_table():
@@ -212,7 +214,7 @@ def test_chunk_compiles_once_runs_and_is_deterministic(run):
   for key in ("policy_loss", "value_loss", "entropy", "approx_kl",
               "clip_fraction", "episode_return_recent"):
     assert np.isfinite(metrics[f"training/{key}"]), key
-  assert metrics[train.PRESENT_KEY] == {}
+  assert metrics[chunks.PRESENT_KEY] == {}
   assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(first)
              if np.issubdtype(np.asarray(x).dtype, np.floating))
   # 50-step episodes: 40 episodes ended in the chunk, the mean of the last
@@ -221,7 +223,7 @@ def test_chunk_compiles_once_runs_and_is_deterministic(run):
   assert metrics["training/episode_return_recent"] < 0
   assert float(first.obs_stats.count) == config.log_frequency
   jax.tree.map(np.testing.assert_array_equal, first, twin)
-  host = train.host_metrics(metrics)[0]
+  host = chunks.host_metrics(metrics)[0]
   assert set(host) >= {"training/policy_loss", "training/approx_kl",
                        "health/policy_param_norm"}
 

@@ -23,7 +23,8 @@ from experiments.configs import ppo as ppo_configs
 from experiments.configs import prefppo as prefppo_configs
 from mrn_jax import config as config_lib
 from mrn_jax import logger, train
-from mrn_jax.ppo import PPOState, PPOTrainer, learner as learner_lib
+from mrn_jax.ppo import learner as learner_lib
+from mrn_jax.ppo.trainer import PPOState, PPOTrainer
 from mrn_jax.ppo import prefppo
 
 # Module-scoped fixtures: keep this file on one xdist worker.

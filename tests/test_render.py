@@ -10,7 +10,7 @@ import pytest
 
 from experiments import render as render_cli
 from experiments.configs import sac
-from mrn_jax import checkpoint, envs, logger, render, seeds, train
+from mrn_jax import checkpoint, envs, logger, render, runner, seeds, train
 
 pytestmark = pytest.mark.xdist_group("render")
 SMALL = dict(width=64, height=48)
@@ -142,7 +142,7 @@ def _write_run(workdir, config, steps=(10, 20)):
   Checkpointer, filled with random numbers, different per seed (training
   would add compile minutes and test nothing more here). Returns the
   trainer and the state saved at the last step."""
-  trainer = train.Trainer(config)
+  trainer = train.make_trainer(config)
   abstract = render_cli._abstract_state(trainer)  # pylint: disable=protected-access
   rng = np.random.default_rng(1)
 
@@ -289,7 +289,7 @@ def test_write_video_writes_the_runs_video_and_its_preview(tiny_run):
       self.videos.append((step, tag, frames.shape, fps))
 
   log, episodes = Log(), trainer.config.video_episodes
-  path = train.write_video(trainer, saved, workdir, 20, log)
+  path = runner.write_video(trainer, saved, workdir, 20, log)
   assert path == os.path.join(workdir, "videos", "step_20.mp4")
   assert render.video_info(path)["frames"] == episodes * EPISODE_LENGTH
   (step, tag, shape, fps), = log.videos
@@ -298,9 +298,9 @@ def test_write_video_writes_the_runs_video_and_its_preview(tiny_run):
   assert shape[1:] == (render.DEFAULT_HEIGHT // 2, render.DEFAULT_WIDTH // 2,
                        3)
   assert fps == pytest.approx(1 / envs.make("cheetah_run").dt / 4)
-  hits = train._unbatched_env.cache_info().hits  # pylint: disable=protected-access
-  train.write_video(trainer, saved, workdir, 30, log)
-  assert train._unbatched_env.cache_info().hits == hits + 1  # pylint: disable=protected-access
+  hits = runner._unbatched_env.cache_info().hits  # pylint: disable=protected-access
+  runner.write_video(trainer, saved, workdir, 30, log)
+  assert runner._unbatched_env.cache_info().hits == hits + 1  # pylint: disable=protected-access
   assert os.path.exists(os.path.join(workdir, "videos", "step_30.mp4"))
 
 
@@ -314,7 +314,7 @@ def test_a_failed_video_write_is_a_warning_and_the_run_goes_on(
     raise OSError(28, "No space left on device")
 
   monkeypatch.setattr(render, "policy_video", full_disk)
-  assert train.write_video(trainer, saved, workdir, 40, None) is None
+  assert runner.write_video(trainer, saved, workdir, 40, None) is None
   lines = capsys.readouterr().err.strip().splitlines()
   assert len(lines) == 1, lines
   assert lines[0].startswith("warning: no video at step 40 ("), lines[0]

@@ -28,7 +28,9 @@ import cli_runs
 import test_seeds
 
 from experiments.configs import sac
-from mrn_jax import checkpoint, config as config_lib, logger, train
+from mrn_jax import checkpoint, config as config_lib, logger, replay, runner
+from mrn_jax import train
+from mrn_jax.offpolicy import trainer as offpolicy_trainer
 from mrn_jax import watchdog as wd_lib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -246,7 +248,7 @@ _cli_main = cli_runs.run_cli
 
 def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
     tmp_path, monkeypatch):
-  insert = train.replay.insert
+  insert = replay.insert
 
   def poisoned_insert(buffer, obs, action, next_obs, true_reward, reward,
                       *rest, **options):
@@ -257,7 +259,7 @@ def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
     return insert(buffer, obs, action, next_obs, true_reward, reward, *rest,
                   **options)
 
-  monkeypatch.setattr(train.replay, "insert", poisoned_insert)
+  monkeypatch.setattr(replay, "insert", poisoned_insert)
   workdir = str(tmp_path)
   # Through the CLI (in this process, so the poisoned insert holds), with
   # _probe()'s config: exit 1 and the trainer's message in one line.
@@ -283,7 +285,7 @@ def test_nan_reward_stops_the_run_and_keeps_the_last_good_checkpoint(
 def test_watchdog_dumps_stacks_of_a_chunk_blocked_in_xla(tmp_path,
                                                          monkeypatch):
   fired, release = [], threading.Event()
-  chunk = train.Trainer._chunk
+  chunk = offpolicy_trainer.Trainer._chunk
 
   def stalling_chunk(self, ts):
     def stall(step):
@@ -296,7 +298,7 @@ def test_watchdog_dumps_stacks_of_a_chunk_blocked_in_xla(tmp_path,
     fired.append(code)
     release.set()
 
-  monkeypatch.setattr(train.Trainer, "_chunk", stalling_chunk)
+  monkeypatch.setattr(offpolicy_trainer.Trainer, "_chunk", stalling_chunk)
   monkeypatch.setattr(wd_lib, "exit_process", fake_exit)
   workdir = str(tmp_path)
   start = time.monotonic()
@@ -338,19 +340,19 @@ def test_feedback_deadline_counts_only_the_sessions():
   history with zeros, so a first SURF session of 10 minutes hit the floor
   deadline (watchdog_min_s) and the run was killed at every relaunch."""
   import types
-  from mrn_jax import pbrl_phases
+  from mrn_jax import reward_phases
   schedule = types.SimpleNamespace(unsup_end=1000,
                                    config=sac.get_config("tiny"))
   schedule.config.reward.num_interact = 500
   pbrl = types.SimpleNamespace(
       waits_for_human=False,
-      session_due=lambda step: pbrl_phases.RewardPhases.session_due(
+      session_due=lambda step: reward_phases.RewardPhases.session_due(
           schedule, step))
   trainer = types.SimpleNamespace(pbrl=pbrl)
   wd = wd_lib.Watchdog("/nonexistent", factor=20, min_s=600, exit=None)
   try:
     for step in range(0, 3000, 250):
-      with train._feedback_watch(trainer, wd, step):  # pylint: disable=protected-access
+      with runner._feedback_watch(trainer, wd, step):  # pylint: disable=protected-access
         pass
     assert len(wd.history["feedback"]) == 4  # 1000, 1500, 2000, 2500
     assert wd.deadline("feedback") == 600

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from experiments.configs import mrn
-from mrn_jax import seeds, train
+from mrn_jax import chunks, envs, seeds, train
 
 XDIST_GROUP = "seeds"  # tests/test_devices.py runs this file's config
 pytestmark = pytest.mark.xdist_group(XDIST_GROUP)
@@ -46,7 +46,7 @@ def _drive(trainer, ts):
     ts, extra = trainer.pbrl.before_chunk(ts, step)
     ts, metrics = trainer.train_chunk(ts)
     rows.append([{**m, **e} for m, e in zip(
-        train.host_metrics(metrics, trainer.num_seeds), extra)])
+        chunks.host_metrics(metrics, trainer.num_seeds), extra)])
   return ts, rows + [trainer.run_eval(ts, trainer.config.num_train_steps)]
 
 
@@ -55,11 +55,11 @@ def make_runs():
   one program and the second seed's separate run, each driven by
   :func:`_drive` (``rows``: one list of per-seed dicts per chunk, then the
   final evaluation's)."""
-  seeded = train.Trainer(_config(NUM_SEEDS))
+  seeded = train.make_trainer(_config(NUM_SEEDS))
   together = _drive(seeded, seeded.init_run_state())
   # The separate run of the second seed (a config with seed 4): the first
   # seed's would check the same thing once more, for another compile.
-  single = train.Trainer(_config(1, seeded.seeds[1]))
+  single = train.make_trainer(_config(1, seeded.seeds[1]))
   return seeded, together, _drive(single, single.init_run_state())
 
 
@@ -113,7 +113,7 @@ def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(
     np.testing.assert_array_equal(a, b)  # seed 4 untouched
   # Steps 200-300: a bilevel step at 250 (200 is the first session's step).
   ts, metrics = seeded.train_chunk(ts)
-  per_seed = train.host_metrics(metrics, NUM_SEEDS)
+  per_seed = chunks.host_metrics(metrics, NUM_SEEDS)
   assert per_seed[0]["meta/steps"] == 1
   assert per_seed[1]["meta/steps"] == 0
   assert "meta/outer_loss" not in per_seed[1]
@@ -211,9 +211,9 @@ def test_auto_reset_stays_a_cond_under_the_seed_vmap_and_matches_each_seed():
   # reset every step (cheetah_run's reset is 200 physics steps).
   c = _config(NUM_SEEDS)
   c.algo, c.env_overrides.episode_length = "sac", 5
-  trainer = train.Trainer(c)
+  trainer = train.make_trainer(c)
   env = trainer.env
-  plain = train.envs.make(c.task, num_envs=c.num_envs, episode_length=5)
+  plain = envs.make(c.task, num_envs=c.num_envs, episode_length=5)
   keys = jax.random.split(jax.random.PRNGKey(0), NUM_SEEDS)
   states = [jax.jit(plain.reset)(k) for k in keys]
   # Seed 1 is 2 steps into its episodes, so the seeds end at different

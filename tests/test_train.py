@@ -37,7 +37,7 @@ def test_sac_learns_the_probe(tmp_path):
 
 def _final_state(config, workdir):
   """The run's last checkpoint, restored into a fresh state's structure."""
-  trainer = train.Trainer(config)
+  trainer = train.make_trainer(config)
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   return ckpt.restore_latest(trainer.init_state(jax.random.PRNGKey(0)))
 
@@ -158,7 +158,7 @@ def test_k_center_selection_in_the_trainer(tmp_path):
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"))
   assert ckpt.steps() == [300, 400]
   for feed_type in (4, 5):
-    trainer = train.Trainer(config(feed_type))
+    trainer = train.make_trainer(config(feed_type))
     ts = ckpt.restore(300, jax.eval_shape(trainer.init_state,
                                           jax.random.PRNGKey(0)))
     assert int(ts.pbrl.total_feedback) == 5 and int(ts.pbrl.prefs.count) == 5
@@ -201,7 +201,7 @@ def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module):
 
 
 def test_rune_update_sees_the_decaying_bonus():
-  trainer = train.Trainer(_probe(rune))
+  trainer = train.make_trainer(_probe(rune))
   ts = trainer.init_state(jax.random.PRNGKey(0))
   obs = jax.random.normal(jax.random.PRNGKey(2), (8, trainer.obs_size))
   action = jax.random.uniform(jax.random.PRNGKey(3), (8, trainer.action_size),
@@ -216,5 +216,5 @@ def test_rune_update_sees_the_decaying_bonus():
     beta = 0.05 * (1 - 1e-5) ** step
     np.testing.assert_allclose(seen, batch.reward + beta * std, rtol=1e-5,
                                atol=1e-7)
-  plain = train.Trainer(_probe(pebble)).pbrl.update_reward(ts, batch)
+  plain = train.make_trainer(_probe(pebble)).pbrl.update_reward(ts, batch)
   np.testing.assert_array_equal(plain, batch.reward)

@@ -56,7 +56,7 @@ def _host(tree):
 
 @pytest.fixture(scope="module")
 def run():
-  trainer = train.Trainer(_config())
+  trainer = train.make_trainer(_config())
   firsts = []
   feedback = trainer.pbrl.feedback
 
@@ -134,7 +134,7 @@ def test_one_env_at_ratio_one_keeps_the_official_schedule():
   config.reward.num_interact, config.meta.num_meta_steps = 50, 20
   config.log_frequency, config.eval_frequency = 10, 300
   config.num_train_steps = 300
-  trainer = train.Trainer(config)
+  trainer = train.make_trainer(config)
   assert trainer.updates_per_step == 1
   pbrl = trainer.pbrl
   update, session, bilevel = _official_schedule(config)

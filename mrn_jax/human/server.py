@@ -47,6 +47,14 @@ def check_address(host: str, port: int) -> None:
     s.bind((host, port))
 
 
+def port_error(host: str, port: int, error: OSError) -> str:
+  """The one line for a label server's address that cannot be bound
+  (``config.human.host`` and ``config.human.port``)."""
+  return (f"config.human.port: {host}:{port} cannot be bound "
+          f"({error.strerror or error}); choose another port, or 0 for any "
+          "free one")
+
+
 class LabelServer:
   """Serves query pairs to a person and collects their labels.
 

@@ -1,26 +1,12 @@
-"""On-policy PPO and PrefPPO (B-Pref) on MJX envs, in pure JAX.
+"""On-policy PPO and PrefPPO (B-Pref) on MJX envs, in pure JAX: the PPO family.
 
-Public API::
+Modules::
 
-    from mrn_jax.ppo import PPOTrainer, PPOState, validate_ppo
-    from mrn_jax.ppo import losses   # gae, clipped_surrogate_loss, value_loss, ...
+    from mrn_jax.ppo import trainer   # trainer.PPOTrainer(config), PPOState
+    from mrn_jax.ppo import losses    # gae, clipped_surrogate_loss, value_loss, ...
+    from mrn_jax.ppo import prefppo   # PrefPPO's reward phases
 
-``PPOTrainer(config)`` duck-types :class:`mrn_jax.train.Trainer`, so
-:func:`mrn_jax.train.train` can drive it; configs come from
-``experiments/configs/ppo.py`` and ``experiments/configs/prefppo.py``
-(PrefPPO's phases: :class:`PrefPPOPhases`).
+The package imports none of them, so importing one (e.g. ``ppo.config``,
+which :mod:`mrn_jax.config` uses) does not import the trainer. Configs come
+from ``experiments/configs/ppo.py`` and ``experiments/configs/prefppo.py``.
 """
-
-from mrn_jax.ppo import losses
-from mrn_jax.ppo.config import validate_ppo
-from mrn_jax.ppo.learner import PPO, Batch, PPOConfig
-from mrn_jax.ppo.networks import RunningStats
-from mrn_jax.ppo.prefppo import PrefPPOPhases, VisitedStates
-from mrn_jax.ppo.rollout import REWARD_FNS, Transition, learned_reward
-from mrn_jax.ppo.rollout import true_reward
-from mrn_jax.ppo.trainer import PPOState, PPOTrainer
-
-__all__ = ["losses", "validate_ppo", "PPO", "Batch", "PPOConfig",
-           "RunningStats", "PrefPPOPhases", "VisitedStates", "REWARD_FNS",
-           "Transition", "learned_reward", "true_reward", "PPOState",
-           "PPOTrainer"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from mrn_jax import config as config_lib
+from mrn_jax.checks import check, positive_int
 from mrn_jax.ppo import networks
 
 CLIP_SCHEDULES = ("constant", "linear")
@@ -24,11 +24,11 @@ def _number(config, field: str, ok, expected: str):
   value = config.ppo[field]
   good = (isinstance(value, (int, float)) and not isinstance(value, bool)
           and math.isfinite(value) and ok(value))
-  config_lib._check(good, f"ppo.{field}", f"must be {expected}, got {value!r}")
+  check(good, f"ppo.{field}", f"must be {expected}, got {value!r}")
 
 
-def validate_ppo(config) -> None:
-  """Raises :class:`mrn_jax.config.ConfigError` naming the first bad field.
+def validate_ppo(config, learns_reward: bool) -> None:
+  """Raises :class:`mrn_jax.checks.ConfigError` naming the first bad field.
 
   Checks the ``ppo`` section and how it fits the run: a chunk
   (``log_frequency``) is whole iterations of ``num_envs × unroll_length``
@@ -36,8 +36,12 @@ def validate_ppo(config) -> None:
   a rollout that is not whole minibatches: a different random remainder
   each epoch). For PrefPPO also its own fields (the PbRL ones are checked
   by ``mrn_jax.config._validate_pbrl``).
+
+  Args:
+    config: the experiment config.
+    learns_reward: whether its row of ``mrn_jax.config.ALGORITHMS`` learns
+      the reward from preferences (PrefPPO).
   """
-  check, positive_int = config_lib._check, config_lib._positive_int
   check("ppo" in config, "ppo", "missing: a PPO config needs a ppo section "
         "(experiments/configs/ppo.py::add_ppo_fields)")
   for field in ("num_envs", "num_train_steps", "eval_frequency",
@@ -76,17 +80,16 @@ def validate_ppo(config) -> None:
   check(p.activation in networks.ACTIVATIONS, "ppo.activation",
         f"unknown activation {p.activation!r}; valid: "
         f"{', '.join(networks.ACTIVATIONS)}")
-  if config_lib.algorithm(config).learns_reward:
+  if learns_reward:
     _validate_prefppo(config)
 
 
 def _validate_prefppo(config) -> None:
   """PrefPPO's fields beyond the PbRL ones (``config._validate_pbrl``)."""
-  check = config_lib._check
   check(config.num_seed_steps == 0, "num_seed_steps",
         f"must be 0 for PrefPPO (PPO has no random-action phase; its "
         f"unsupervised phase starts at step 0), got {config.num_seed_steps!r}")
   check("unsup_num_epochs" in config.ppo, "ppo.unsup_num_epochs",
         "missing: PrefPPO's epochs per rollout in the unsupervised phase "
         "(experiments/configs/prefppo.py)")
-  config_lib._positive_int(config, "ppo.unsup_num_epochs")
+  positive_int(config, "ppo.unsup_num_epochs")

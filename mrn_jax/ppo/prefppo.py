@@ -1,7 +1,7 @@
 """PrefPPO (B-Pref): PPO on the learned reward, the PbRL phases of
 :class:`mrn_jax.ppo.trainer.PPOTrainer`.
 
-The reward learning is :class:`mrn_jax.pbrl_phases.RewardPhases`, shared
+The reward learning is :class:`mrn_jax.reward_phases.RewardPhases`, shared
 with the SAC trainer (state, feedback sessions, label budget, seeds). What
 PrefPPO adds, following B-Pref's ``OnPolicyRewardAlgorithm``:
 
@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from mrn_jax import pebble
-from mrn_jax.pbrl_phases import PbRLState, RewardPhases
+from mrn_jax.reward_phases import PbRLState, RewardPhases
 
 
 @flax.struct.dataclass

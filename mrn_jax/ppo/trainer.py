@@ -1,4 +1,4 @@
-"""The on-policy PPO trainer, driven by :func:`mrn_jax.train.train`.
+"""The on-policy PPO trainer, driven by the host loop (:mod:`mrn_jax.runner`).
 
 One jitted chunk (``log_frequency`` env steps) is a ``lax.scan`` over
 iterations of: a rollout of ``ppo.unroll_length`` vectorised env steps
@@ -28,16 +28,15 @@ from typing import Any, Callable
 import flax
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 
-from mrn_jax import config as config_lib, devices as devices_lib, envs
-from mrn_jax import evaluation
-from mrn_jax import seeds as seeds_lib
-from mrn_jax import train as train_lib
-from mrn_jax.ppo import config as ppo_config, learner as learner_lib
+from mrn_jax import config as config_lib, evaluation
+from mrn_jax.chunks import (NUM_RECENT_RETURNS, PRESENT_KEY, present_mean,
+                            record_episodes)
+from mrn_jax.ppo import learner as learner_lib
 from mrn_jax.ppo import losses, networks, prefppo
 from mrn_jax.ppo.rollout import REWARD_FNS, Transition
+from mrn_jax.run_setup import RunSetup
 
 
 @flax.struct.dataclass
@@ -69,12 +68,14 @@ class PPOState:
   pbrl: Any = None
 
 
-class PPOTrainer:
-  """Builds every pure function of a PPO run from a config.
+class PPOTrainer(RunSetup):
+  """Builds every pure function of a PPO run from a validated config
+  (:func:`mrn_jax.train.make_trainer` validates it).
 
-  Duck-types :class:`mrn_jax.train.Trainer` for :func:`mrn_jax.train.train`:
-  ``init_run_state``, ``train_chunk``, ``evaluate`` / ``eval_args`` /
-  ``eval_keys`` / ``run_eval``, ``placement``, ``seeds``, ``pbrl``.
+  Gives the host loop (:mod:`mrn_jax.runner`) what the SAC family's trainer
+  gives it: ``init_run_state``, ``train_chunk``, ``evaluate`` /
+  ``eval_args`` / ``eval_keys`` / ``run_eval``, ``placement``, ``seeds``,
+  ``pbrl``.
 
   Args:
     config: an experiment config with a ``ppo`` section
@@ -83,25 +84,12 @@ class PPOTrainer:
   """
 
   def __init__(self, config, reward_fn: Callable | None = None):
-    ppo_config.validate_ppo(config)
     if reward_fn is None and config.algo not in REWARD_FNS:
       raise ValueError(f"no reward for algo {config.algo!r} in REWARD_FNS "
                        f"({', '.join(REWARD_FNS)}); pass reward_fn")
-    self.config = config
+    super().__init__(config)
     self.reward_fn = reward_fn or REWARD_FNS[config.algo]
-    overrides = dict(config.env_overrides)
-    self.episode_length = int(
-        envs.task_config(config.task, **overrides).episode_length)
-    seeded = int(config.get("num_seeds", 1)) > 1
-    self.env = envs.make(  # the seeds share the auto-reset's cond
-        config.task, num_envs=config.num_envs,
-        reset_shared_axes=(seeds_lib.SEED_AXIS,) if seeded else (),
-        **overrides)
-    self.eval_env = envs.make(config.task, num_envs=config.num_eval_episodes,
-                              auto_reset=False, **overrides)
     p = config.ppo
-    self.obs_size = int(np.prod(self.env.observation_size))
-    self.action_size = int(self.env.action_size)
     learns_reward = config_lib.algorithm(config).learns_reward
     self.learner = learner_lib.PPO(learner_lib.PPOConfig(
         obs_size=self.obs_size, action_size=self.action_size,
@@ -120,29 +108,13 @@ class PPOTrainer:
     self.steps_per_iteration = config.num_envs * p.unroll_length
     self.iterations_per_chunk = (config.log_frequency //
                                  self.steps_per_iteration)
-    self.num_seeds = int(config.get("num_seeds", 1))
-    self.seeds = [config.seed + i for i in range(self.num_seeds)]
-    seeded = self.num_seeds > 1
-    evaluate = evaluation.make_evaluator(self.eval_env, self._eval_policy,
-                                         self.episode_length)
-    self.evaluate = jax.jit(jax.vmap(evaluate) if seeded else evaluate)
-    chunk = seeds_lib.over_seeds(self._chunk) if seeded else self._chunk
-    self.placement = devices_lib.Placement(
-        self.num_seeds, config.num_envs,
-        devices_lib.local_devices(config.get("num_devices", 0)))
-    self.train_chunk = jax.jit(self.placement.wrap(chunk), donate_argnums=0)
+    self.install_programs(self._chunk, evaluation.make_evaluator(
+        self.eval_env, self._eval_policy, self.episode_length))
     self.pbrl = prefppo.PrefPPOPhases(self) if learns_reward else None
     if self.pbrl is not None:  # one compile, not op by op
       self._init_pbrl = jax.jit(self.pbrl.init)
 
   # -- state ---------------------------------------------------------------
-  def init_run_state(self) -> PPOState:
-    """:meth:`init_state` of ``config.seed``, or of every seed stacked on a
-    leading axis (:mod:`mrn_jax.seeds`), placed on the devices."""
-    states = [self.init_state(jax.random.PRNGKey(s)) for s in self.seeds]
-    ts = states[0] if self.num_seeds == 1 else seeds_lib.stack(states)
-    return self.placement.put(ts)
-
   def init_state(self, key) -> PPOState:
     params_key, env_key, key, *pbrl_key = jax.random.split(
         key, 3 if self.pbrl is None else 4)
@@ -153,7 +125,7 @@ class PPOTrainer:
         env_state=self._reset_envs(env_key), key=key,
         env_steps=jnp.zeros((), jnp.int32),
         episode_return=jnp.zeros((self.config.num_envs,)),
-        recent_returns=jnp.zeros((train_lib.NUM_RECENT_RETURNS,)),
+        recent_returns=jnp.zeros((NUM_RECENT_RETURNS,)),
         num_episodes=jnp.zeros((), jnp.int32),
         pbrl=None if self.pbrl is None else self._init_pbrl(pbrl_key[0]))
     # Distinct, strongly typed buffers, so the chunk can donate the state
@@ -179,7 +151,7 @@ class PPOTrainer:
         reward=self.reward_fn(ts, obs, env_action, env_state),
         termination=env_state.done * (1.0 - truncation),
         truncation=truncation, next_obs=env_state.info["terminal_obs"])
-    episode_return, recent, num_episodes = train_lib.record_episodes(
+    episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
     pbrl = ts.pbrl
@@ -248,7 +220,7 @@ class PPOTrainer:
                                           length=self.iterations_per_chunk)
     # Metrics in ``present`` count only the iterations that produced them.
     metrics = {**jax.tree.map(jnp.mean, metrics),
-               **train_lib.present_mean(
+               **present_mean(
                    {k: metrics[k] for k in present}, present)}
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
     if self.pbrl is not None:
@@ -259,7 +231,7 @@ class PPOTrainer:
     if self.pbrl is not None:
       metrics["health/reward_param_norm"] = optax.tree.norm(
           ts.pbrl.reward.params)
-    metrics[train_lib.PRESENT_KEY] = {k: p.sum() for k, p in present.items()}
+    metrics[PRESENT_KEY] = {k: p.sum() for k, p in present.items()}
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------
@@ -272,6 +244,3 @@ class PPOTrainer:
     """The arguments of :attr:`evaluate` for the state ``ts``."""
     return (ts.params["policy"], ts.obs_stats), keys
 
-  # The SAC trainer's, through ``seeds``, ``evaluate`` and ``eval_args``.
-  eval_keys = train_lib.Trainer.eval_keys
-  run_eval = train_lib.Trainer.run_eval

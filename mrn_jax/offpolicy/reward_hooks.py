@@ -1,9 +1,9 @@
 """The preference-learning phases of the SAC trainer: PEBBLE, SURF, RUNE, MRN.
 
-Composes the reward learning phases (:mod:`mrn_jax.pbrl_phases`, shared with
+Composes the reward learning phases (:mod:`mrn_jax.reward_phases`, shared with
 PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
 (``mrn_jax.pebble``), MRN's bilevel step (``mrn_jax.meta``) and SAC for
-:class:`mrn_jax.train.Trainer`. What each algorithm adds to PEBBLE is its
+:class:`mrn_jax.offpolicy.trainer.Trainer`. What each algorithm adds to PEBBLE is its
 row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
 unlabelled pairs, pseudo-labels, cropping), RUNE's bonus on the reward the
 SAC update sees, MRN's bilevel step. Schedule (the official scripts'):
@@ -33,8 +33,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mrn_jax import meta, pebble, replay, reward, train as train_lib
-from mrn_jax.pbrl_phases import PbRLState, RewardPhases
+from mrn_jax import chunks, meta, pebble, replay, reward
+from mrn_jax.reward_phases import PbRLState, RewardPhases
 
 __all__ = ["PbRLState", "PbRLPhases", "bilevel_sac_step"]
 
@@ -68,11 +68,11 @@ def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
 
 
 class PbRLPhases(RewardPhases):
-  """PbRL phases over a :class:`mrn_jax.train.Trainer` (SAC), for the
+  """PbRL phases over a :class:`mrn_jax.offpolicy.trainer.Trainer` (SAC), for the
   config's row of ``mrn_jax.config.ALGORITHMS``: the reward SAC's updates
   see, the update branches, MRN's bilevel step, and what a feedback session
   does to SAC (:meth:`after_session`); the reward learning itself is
-  :class:`mrn_jax.pbrl_phases.RewardPhases`."""
+  :class:`mrn_jax.reward_phases.RewardPhases`."""
 
   # -- inside the scan -----------------------------------------------------
   def update_reward(self, ts, batch):
@@ -151,11 +151,11 @@ class PbRLPhases(RewardPhases):
     that writes the buffer makes XLA copy its reward column.
     """
     due = self.meta_due(ts)
-    sac_or_bilevel = lambda t, k: train_lib.switch_with_metrics(
+    sac_or_bilevel = lambda t, k: chunks.switch_with_metrics(
         self.meta_active(t).astype(jnp.int32),
         [lambda t, k: self.trainer.sac_updates(t, k, False),
          self._meta_update], t, k)
-    ts, metrics, present = train_lib.switch_with_metrics(
+    ts, metrics, present = chunks.switch_with_metrics(
         due.astype(jnp.int32), [lambda t, k: (t, {}), sac_or_bilevel], ts,
         key)
     ts = ts.replace(buffer=replay.relabel(

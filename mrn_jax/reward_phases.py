@@ -10,7 +10,7 @@ every ``num_interact`` env steps while labels remain), run between chunks.
 What a session means for the RL learner is :meth:`RewardPhases.after_session`,
 the one hook a learner fills in: SAC relabels its replay buffer and, at the
 first session, resets its critic and runs ``reset_update`` catch-up updates
-(:mod:`mrn_jax.pbrl_trainer`); PPO resets its value head at the first
+(:mod:`mrn_jax.offpolicy.reward_hooks`); PPO resets its value head at the first
 session (:mod:`mrn_jax.ppo.prefppo`).
 
 A trainer using this provides ``config``, ``obs_size``, ``action_size``,
@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from mrn_jax import config as config_lib, pebble, reward
-from mrn_jax import seeds as seeds_lib, train as train_lib
+from mrn_jax import chunks, seeds as seeds_lib
 
 
 @flax.struct.dataclass
@@ -295,7 +295,7 @@ class RewardPhases:
     else:
       ts, metrics = self.feedback(*self.feedback_args(ts, step))
     self.check_feedback(ts)
-    per_seed = train_lib.host_metrics(metrics, num_seeds)
+    per_seed = chunks.host_metrics(metrics, num_seeds)
     return ts, [m if ran else {} for m, ran in zip(per_seed, active)]
 
   # -- a person as the teacher (reward.teacher = "human") -------------------
@@ -307,15 +307,15 @@ class RewardPhases:
     page's learning curve reads)."""
     if not self.waits_for_human or self.human is not None:
       return
-    from mrn_jax.human import teacher
+    from mrn_jax.human import server, teacher
     h = self.config.human
     try:
       self.human = teacher.HumanTeacher(
           workdir, self.config.task, host=h.host, port=h.port,
           width=h.video_width, height=h.video_height, fps=h.fps)
     except OSError as e:  # the port was taken since train() checked it
-      raise config_lib.ConfigError(
-          train_lib.port_error(self.config, e)) from None
+      raise config_lib.ConfigError(server.port_error(h.host, h.port, e)
+                                   ) from None
     self.should_stop, self.before_session = should_stop, before_session
 
   def close(self) -> None:
