@@ -70,7 +70,7 @@ def lowered(trainer, ts):
   programs["evaluate"] = trainer.evaluate.lower(
       *trainer.eval_args(ts, trainer.eval_keys(0)))
   phases = getattr(trainer, "pbrl", None)
-  if phases is not None:
+  if phases is not None and getattr(phases, "learns", True):
     programs["feedback"] = phases.feedback.lower(*phases.feedback_args(ts, 0))
 from mrn_jax import config as config_lib
 resolved = config_lib.resolved(config)

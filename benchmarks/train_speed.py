@@ -39,12 +39,12 @@ import time
 import jax
 import jax.numpy as jnp
 
-from mrn_jax.config import ALGORITHMS
+from mrn_jax.config import algos_of
 
 STORED = 100_000  # transitions in the buffer while timing (relabel cost)
 ALGOS = ("sac", "pebble", "mrn")  # benchmarks/run.py's train benchmark
-ALL_ALGOS = tuple(a for a, row in ALGORITHMS.items() if not row.on_policy)
-ON_POLICY = tuple(a for a, row in ALGORITHMS.items() if row.on_policy)  # once
+ALL_ALGOS = algos_of("offpolicy")  # each at every size
+ON_POLICY = algos_of("ppo")  # their own configs, once
 # name: (hidden_dim, batch_size, log_frequency L, num_seed_steps,
 # num_unsup_steps). The 1024×2 update is ~20× dearer, so its chunks are
 # shorter; seed steps (no updates) fill the first episode cheaply.
@@ -88,7 +88,7 @@ class _Run:
     line = f"chunk {results[f'compile_s/chunk/{self.name}']:.1f} s"
     self.feedback = None
     key = jax.random.PRNGKey(1)
-    if trainer.pbrl is not None:
+    if trainer.pbrl.learns:
       start = time.perf_counter()
       self.feedback = trainer.pbrl.feedback.lower(
           ts, key, jnp.asarray(True)).compile()
@@ -102,7 +102,7 @@ class _Run:
     cfg, pbrl = self.config, self.trainer.pbrl
     step = 0
     while step <= cfg.num_seed_steps + cfg.unsup.num_unsup_steps:
-      if pbrl is not None and step == pbrl.unsup_end:
+      if pbrl.learns and step == pbrl.unsup_end:
         ts, _ = self.feedback(ts, jax.random.PRNGKey(2), jnp.asarray(True))
       ts, _ = self.chunk(ts)
       step += cfg.log_frequency
@@ -114,7 +114,7 @@ class _Run:
 
   @property
   def is_mrn(self) -> bool:
-    return self.trainer.pbrl is not None and self.trainer.pbrl.is_mrn
+    return getattr(self.trainer.pbrl, "is_mrn", False)
 
   def start_steps(self) -> dict:
     """Start steps of a chunk without and (MRN) with a bilevel step."""
@@ -185,7 +185,7 @@ class _OnPolicyRun:
     results[f"compile_s/chunk/{self.name}"] = time.perf_counter() - start
     line = f"chunk {results[f'compile_s/chunk/{self.name}']:.1f} s"
     self.feedback = None
-    if trainer.pbrl is not None:
+    if trainer.pbrl.learns:
       args = trainer.pbrl.feedback_args(ts, 0)
       start = time.perf_counter()
       self.feedback = trainer.pbrl.feedback.lower(*args).compile()
@@ -193,7 +193,7 @@ class _OnPolicyRun:
                                                     start)
       line += f", feedback {results[f'compile_s/feedback/{self.name}']:.1f} s"
     print(f"  train {self.name:24s}: compiled: {line}", flush=True)
-    if trainer.pbrl is not None:  # past the unsupervised phase and the
+    if trainer.pbrl.learns:  # past the unsupervised phase and the
       # first session, so the timed chunks train on the learned reward
       while int(ts.env_steps) < trainer.pbrl.unsup_end:
         ts, _ = self.chunk(ts)

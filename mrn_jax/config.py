@@ -21,7 +21,9 @@ from mrn_jax.rl import networks
 @dataclasses.dataclass(frozen=True)
 class Algorithm:
   """What a config's ``algo`` plugs into the trainer: one row per algorithm
-  of :data:`ALGORITHMS`, the only place the trainer branches on it."""
+  of :data:`ALGORITHMS`. Only this module, the entry (:mod:`mrn_jax.train`)
+  and the families' trainer constructors read a row; they hand its flags on
+  as arguments (``tests/test_imports.py`` checks it)."""
 
   learns_reward: bool  # from preferences (PbRL); else the true reward
   family: str = "offpolicy"  # the trainer: SAC's (mrn_jax.offpolicy) or "ppo"
@@ -45,6 +47,12 @@ ALGORITHMS = {
     "prefppo": Algorithm(learns_reward=True, family="ppo"),
 }
 ALGOS = tuple(ALGORITHMS)
+
+
+def algos_of(family: str) -> tuple[str, ...]:
+  """The algorithms a family trains (``"offpolicy"`` or ``"ppo"``)."""
+  return tuple(a for a, row in ALGORITHMS.items() if row.family == family)
+
 TEACHERS = tuple(teachers.TEACHERS)  # the scripted B-Pref teachers
 HUMAN_TEACHER = "human"  # a person labels in a browser (mrn_jax.human)
 
@@ -56,11 +64,6 @@ def algorithm(config) -> Algorithm:
   if row.learns_reward and config.reward.get("surf", False):
     row = dataclasses.replace(row, surf=True)
   return row
-
-
-def is_pbrl(config) -> bool:
-  """Whether the run learns its reward from preferences."""
-  return algorithm(config).learns_reward
 
 
 def replay_capacity(config) -> int:

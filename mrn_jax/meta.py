@@ -44,12 +44,15 @@ Example (runs as is)::
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+
+from mrn_jax import gradients
 
 
 class MetaBatch(NamedTuple):
@@ -184,11 +187,11 @@ def meta_update(reward_params, reward_opt_state, critic_params,
     ``(reward_params, reward_opt_state, metrics)`` with metrics
     ``meta/outer_loss`` (before the step) and ``meta/grad_norm``.
   """
-  loss, grads = jax.value_and_grad(meta_loss)(
-      reward_params, critic_params, batch, prefs, reward_apply=reward_apply,
-      critic_apply=critic_apply, inner_lr=inner_lr, outer_weight=outer_weight)
-  updates, reward_opt_state = reward_optimizer.update(grads, reward_opt_state,
-                                                      reward_params)
-  reward_params = optax.apply_updates(reward_params, updates)
+  loss_fn = functools.partial(
+      meta_loss, reward_apply=reward_apply, critic_apply=critic_apply,
+      inner_lr=inner_lr, outer_weight=outer_weight)
+  loss, reward_params, reward_opt_state, grads = gradients.gradient_update(
+      loss_fn, reward_optimizer)(reward_params, reward_opt_state,
+                                 critic_params, batch, prefs)
   metrics = {"meta/outer_loss": loss, "meta/grad_norm": optax.tree.norm(grads)}
   return reward_params, reward_opt_state, metrics

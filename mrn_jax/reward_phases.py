@@ -13,9 +13,8 @@ first session, resets its critic and runs ``reset_update`` catch-up updates
 (:mod:`mrn_jax.offpolicy.reward_hooks`); PPO resets its value head at the first
 session (:mod:`mrn_jax.ppo.prefppo`).
 
-A trainer using this provides ``config``, ``obs_size``, ``action_size``,
-``episode_length``, ``num_seeds``, ``seeds`` and ``placement``, and a state
-with a ``pbrl`` field.
+A family's trainer builds it from the run's :class:`mrn_jax.run_setup.RunShape`
+and the row's flags; its state has a ``pbrl`` field.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ from typing import Any
 import flax
 import jax
 import jax.numpy as jnp
+import optax
 
 from mrn_jax import config as config_lib, pebble, reward
 from mrn_jax import chunks, seeds as seeds_lib
@@ -61,16 +61,72 @@ class PbRLState:
   visited: Any = None
 
 
-class RewardPhases:
-  """Reward learning over a trainer, for the config's row of
-  ``mrn_jax.config.ALGORITHMS``; subclasses say what a session does to the
-  RL learner (:meth:`after_session`)."""
+class NoRewardLearning:
+  """The rows that learn from the true reward: no preferences, no sessions.
 
-  def __init__(self, trainer):
-    self.trainer = trainer
-    self.config = config = trainer.config
+  A null object with the reward phases' interface, so the host loop and the
+  chunks treat every row alike: no state (``None``), no metrics, no session
+  ever due. A family's own null (e.g. ``offpolicy.reward_hooks.TrueReward``)
+  adds what its chunk asks of the phases.
+
+  Args:
+    run: the run's sizes, seeds and placement.
+  """
+
+  learns = False  # whether a feedback program is compiled and run
+  waits_for_human = False
+
+  def __init__(self, run):
+    self.run = run
+
+  def init(self, key):
+    del key
+    return None
+
+  def record_step(self, pbrl, *step):
+    del step
+    return pbrl
+
+  def chunk_metrics(self, ts) -> dict:
+    del ts
+    return {}
+
+  def health_metrics(self, ts) -> dict:
+    del ts
+    return {}
+
+  def session_due(self, step: int) -> bool:
+    del step
+    return False
+
+  def before_chunk(self, ts, step: int):
+    del step
+    return ts, [{} for _ in range(self.run.num_seeds)]
+
+  def open(self, workdir: str, should_stop=lambda: False,
+           before_session=lambda: None) -> None:
+    del workdir, should_stop, before_session
+
+  def close(self) -> None:
+    pass
+
+
+class RewardPhases:
+  """Reward learning for any RL learner; subclasses say what a session does
+  to it (:meth:`after_session`).
+
+  Args:
+    run: the run's sizes, seeds and placement.
+    surf: whether sessions train the reward with SURF (the row's flag).
+  """
+
+  learns = True
+
+  def __init__(self, run, *, surf: bool):
+    self.run = run
+    self.config = config = run.config
     r = config.reward
-    self.algorithm = config_lib.algorithm(config)
+    self.surf = surf
     self.optimizer = reward.make_reward_optimizer(r.lr)
     # A person labels in a browser (mrn_jax.human), or a scripted teacher.
     self.waits_for_human = r.teacher == config_lib.HUMAN_TEACHER
@@ -80,8 +136,8 @@ class RewardPhases:
     self.teacher = None if self.waits_for_human else reward.make_teacher(
         r.teacher)
     # Extra steps stored on each side of a segment (SURF's window).
-    self.window = config.surf.window if self.algorithm.surf else 0
-    if self.algorithm.surf:
+    self.window = config.surf.window if surf else 0
+    if surf:
       s = config.surf
       self.session = reward.make_surf_feedback_session(
           self.teacher, reward.make_surf_trainer(
@@ -98,7 +154,7 @@ class RewardPhases:
           num_queries=r.reward_batch, segment_length=r.segment_length,
           large_batch=r.large_batch)
       self.human_select = jax.jit(select)
-      self.human_feedback = jax.jit(trainer.placement.wrap(
+      self.human_feedback = jax.jit(run.placement.wrap(
           self._human_feedback), donate_argnums=0)
     else:
       self.session = reward.make_feedback_session(
@@ -107,9 +163,9 @@ class RewardPhases:
           large_batch=r.large_batch)
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
     feedback = self._feedback
-    if trainer.num_seeds > 1:
+    if run.num_seeds > 1:
       feedback = seeds_lib.over_seeds(self._seed_feedback, (0, None, 0))
-    self.feedback = jax.jit(trainer.placement.wrap(feedback),
+    self.feedback = jax.jit(run.placement.wrap(feedback),
                             donate_argnums=0)
 
   def _render_size(self) -> int:
@@ -127,11 +183,6 @@ class RewardPhases:
                                       max_epochs=r.reward_update,
                                       batch_size=r.batch_size)
 
-  @property
-  def is_mrn(self) -> bool:
-    """Whether the row runs MRN's bilevel step (only SAC's rows can)."""
-    return self.algorithm.meta
-
   def unlabelled_capacity(self) -> int:
     """SURF's unlabelled ring: ``surf.unlabelled_capacity``, or ten
     sessions' worth (at most the whole budget's)."""
@@ -141,10 +192,10 @@ class RewardPhases:
     return s.unlabelled_capacity or sessions * r.reward_batch * s.inv_label_ratio
 
   def init(self, key) -> PbRLState:
-    t, r = self.trainer, self.config.reward
+    t, r = self.run, self.config.reward
     stored = r.segment_length + 2 * self.window
     unlabelled = None
-    if self.algorithm.surf:
+    if self.surf:
       unlabelled = reward.init_preferences(self.unlabelled_capacity(), stored,
                                            t.obs_size, t.action_size)
     return PbRLState(
@@ -190,6 +241,10 @@ class RewardPhases:
             "pbrl/reward_accuracy": ts.pbrl.accuracy,
             "pbrl/num_sessions": ts.pbrl.num_sessions.astype(jnp.float32)}
 
+  def health_metrics(self, ts) -> dict:
+    """The reward model's parameter norm, for the host's NaN/Inf guard."""
+    return {"health/reward_param_norm": optax.tree.norm(ts.pbrl.reward.params)}
+
   # -- between chunks (Python-driven) --------------------------------------
   def after_session(self, ts, first, keys):
     """What a session does to the RL learner, after ψ changed: a pure
@@ -212,7 +267,7 @@ class RewardPhases:
     session_key, *learner_keys = jax.random.split(key, 3)
     pbrl = ts.pbrl
     budget_left = cfg.reward.max_feedback - pbrl.total_feedback
-    if self.algorithm.surf:
+    if self.surf:
       learner, prefs, unlabelled, metrics = self.session(
           pbrl.reward, pbrl.prefs, pbrl.unlabelled, pbrl.episodes,
           session_key, first, budget_left)
@@ -259,7 +314,7 @@ class RewardPhases:
   def labels_left(self, ts):
     """Host booleans, one per seed: whether the seed has labels left."""
     spent = jax.device_get(ts.pbrl.total_feedback)
-    spent = spent.reshape(self.trainer.num_seeds)
+    spent = spent.reshape(self.run.num_seeds)
     return spent < self.config.reward.max_feedback
 
   def feedback_args(self, ts, step: int):
@@ -268,8 +323,8 @@ class RewardPhases:
     seeds still have labels."""
     first = jnp.asarray(step == self.unsup_end)
     keys = [jax.random.fold_in(jax.random.PRNGKey(s), step)
-            for s in self.trainer.seeds]
-    if self.trainer.num_seeds == 1:
+            for s in self.run.seeds]
+    if self.run.num_seeds == 1:
       return ts, keys[0], first
     return ts, jnp.stack(keys), first, jnp.asarray(self.labels_left(ts))
 
@@ -284,7 +339,7 @@ class RewardPhases:
   def before_chunk(self, ts, step: int):
     """Runs a feedback session when one is due at ``step``; returns the new
     state and one dict of session metrics per seed (empty where none ran)."""
-    num_seeds = self.trainer.num_seeds
+    num_seeds = self.run.num_seeds
     if not self.session_due(step):
       return ts, [{} for _ in range(num_seeds)]
     active = self.labels_left(ts)

@@ -4,7 +4,8 @@ evaluation over them."""
 
 from __future__ import annotations
 
-from typing import Callable
+import dataclasses
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +21,31 @@ def eval_key(seed: int, step: int) -> jax.Array:
   """The key of the evaluation at ``step``: a pure function of (seed, step),
   so a resumed run evaluates exactly like an uninterrupted one."""
   return jax.random.fold_in(jax.random.PRNGKey(seed + EVAL_SEED_OFFSET), step)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RunShape:
+  """What a run's parts built beside the learner (its reward phases) need
+  to know of it, handed to them instead of the trainer.
+
+  Attributes:
+    config: the experiment config.
+    obs_size, action_size: the task's sizes.
+    episode_length: the task's episode length.
+    seeds: the seeds trained side by side in one program.
+    placement: the seed (or env) axis over the local devices.
+  """
+
+  config: Any
+  obs_size: int
+  action_size: int
+  episode_length: int
+  seeds: tuple[int, ...]
+  placement: devices_lib.Placement
+
+  @property
+  def num_seeds(self) -> int:
+    return len(self.seeds)
 
 
 class RunSetup:
@@ -38,6 +64,7 @@ class RunSetup:
     obs_size, action_size: the task's sizes.
     placement: the seed axis (or with one seed the env axis) over the local
       devices.
+    shape: all of that as a :class:`RunShape`.
   """
 
   def __init__(self, config):
@@ -58,6 +85,9 @@ class RunSetup:
     self.placement = devices_lib.Placement(
         self.num_seeds, config.num_envs,
         devices_lib.local_devices(config.get("num_devices", 0)))
+    self.shape = RunShape(config, self.obs_size, self.action_size,
+                          self.episode_length, tuple(self.seeds),
+                          self.placement)
 
   def install_programs(self, chunk: Callable, evaluate: Callable) -> None:
     """Sets :attr:`train_chunk` (``chunk(ts) -> (ts, metrics)``, jitted over

@@ -107,13 +107,13 @@ def _non_finite(metrics: dict) -> list[str]:
           for k in sorted(bad, key=lambda k: (k.startswith("health/"), k))]
 
 
-def _chunk_kind(config, step: int) -> str:
+def _chunk_kind(config, step: int, learns_reward: bool) -> str:
   """The watchdog's kind of the chunk starting at ``step`` (its phase), so a
   slow update chunk is not measured against fast seed-phase ones."""
   end = step + config.log_frequency
   if end <= config.num_seed_steps:
     return "chunk:seed"
-  if (config_lib.is_pbrl(config) and
+  if (learns_reward and
       end <= config.num_seed_steps + config.unsup.num_unsup_steps):
     return "chunk:unsup"
   return "chunk:update"
@@ -180,7 +180,7 @@ def _compile(trainer, ts, step: int, watchdog) -> None:
   keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
-  if (trainer.pbrl is not None and step < config.num_train_steps
+  if (trainer.pbrl.learns and step < config.num_train_steps
       and not trainer.pbrl.waits_for_human):  # a person's: two programs
     programs.append(("feedback session", "feedback", trainer.pbrl,
                      trainer.pbrl.feedback_args(ts, 0)))
@@ -193,10 +193,11 @@ def _compile(trainer, ts, step: int, watchdog) -> None:
   _say(f" done in {time.perf_counter() - start:.1f} s")
 
 
-def check_machine(config, workdir: str) -> None:
+def check_machine(config, workdir: str, learns_reward: bool) -> None:
   """What a run needs beyond its config, checked before anything is built
   or compiled: an off-screen renderer (``video_frequency``, a person's
-  pairs) and, for a person's run, a readable label log and a free port.
+  pairs) and, for a person's run (``learns_reward`` with the ``human``
+  teacher), a readable label log and a free port.
 
   Raises:
     render.RenderError: no renderer can be made (the message says what to
@@ -205,7 +206,7 @@ def check_machine(config, workdir: str) -> None:
     config.ConfigError: ``human.port`` is taken.
   """
   from mrn_jax import logger as logger_lib
-  human = (config_lib.is_pbrl(config) and
+  human = (learns_reward and
            config.reward.teacher == config_lib.HUMAN_TEACHER)
   if config.get("video_frequency") or human:
     from mrn_jax import render
@@ -284,7 +285,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
   stop = _StopSignals().__enter__()  # a signal while compiling waits too
   try:
     complete = restored is not None and step == config.num_train_steps
-    if trainer.pbrl is not None and not complete:  # a person's label server,
+    if not complete:  # a person's label server (if one labels),
       # first, so its URL is printed before the minutes of compiling
       trainer.pbrl.open(workdir, should_stop=lambda: stop.received is not None,
                         before_session=lambda: log is not None and log.flush())
@@ -313,22 +314,20 @@ def run(trainer, workdir: str, *, progress_bar=None,
         if step > 0:
           ckpt.save(step, ts)
         raise Stopped(reason, step, ckpt.directory)
-      extra = [{} for _ in trainer.seeds]
-      if trainer.pbrl is not None:
-        try:
-          with _feedback_watch(trainer, watchdog, step):
-            ts, extra = trainer.pbrl.before_chunk(ts, step)
-        except LabellingInterrupted:
-          continue  # the stop above saves the checkpoint; labels are kept
-        except LabellingFailed as e:  # the page and the console were told
-          if step > 0:
-            ckpt.save(step, ts)
-          raise LabellingFailed(
-              f"{e}; checkpoint of step {step} in {ckpt.directory}, the "
-              "labels given are in labels.jsonl; relaunch to resume") from None
+      try:
+        with _feedback_watch(trainer, watchdog, step):
+          ts, extra = trainer.pbrl.before_chunk(ts, step)
+      except LabellingInterrupted:
+        continue  # the stop above saves the checkpoint; labels are kept
+      except LabellingFailed as e:  # the page and the console were told
+        if step > 0:
+          ckpt.save(step, ts)
+        raise LabellingFailed(
+            f"{e}; checkpoint of step {step} in {ckpt.directory}, the "
+            "labels given are in labels.jsonl; relaunch to resume") from None
       start = time.perf_counter()
       end = step + config.log_frequency
-      with watchdog.watch(_chunk_kind(config, step), step,
+      with watchdog.watch(_chunk_kind(config, step, trainer.pbrl.learns), step,
                           f"train chunk of steps {step}-{end}"):
         ts, metrics = trainer.train_chunk(ts)
         per_seed = chunks.host_metrics(metrics, trainer.num_seeds)
@@ -370,8 +369,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
   finally:
     stop.__exit__()
     watchdog.stop()
-    if trainer.pbrl is not None:
-      trainer.pbrl.close()
+    trainer.pbrl.close()
     if log is not None:
       log.close()
   return logger_lib.seed_mean(last)

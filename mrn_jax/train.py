@@ -81,9 +81,10 @@ def train(config, workdir: str, *, progress_bar=None,
   config_lib.validate(config)
   logger_lib.check_workdir(workdir, config, config_lib.horizon_users(config),
                            config_lib.auto_fields(config))
-  runner.check_machine(config, workdir)
+  row = config_lib.algorithm(config)
+  runner.check_machine(config, workdir, row.learns_reward)
   config = config_lib.resolved(config)  # trained with and stored resolved
-  if not config_lib.algorithm(config).on_policy:
+  if not row.on_policy:
     envs_ = "env" if config.num_envs == 1 else "envs"
     print(f"update-to-data ratio {config.update_to_data:g} (SAC updates per "
           f"env step): {config_lib.updates_per_vectorised_step(config)} per "

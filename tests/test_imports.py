@@ -168,3 +168,61 @@ def test_benchmark_scripts_have_no_import_cycle():
         graph[name].update(a.name for a in node.names if a.name in scripts)
   assert graph["run"] >= {"train_speed"}  # the scripts' imports were read
   assert cycles(graph) == []
+
+
+# Where an algorithm's row may be read: the table itself, the entries (the
+# library's and the CLI's) and the families' trainer constructors, which
+# hand the row's flags on as arguments.
+ROW_READERS = {"mrn_jax/config.py": None, "mrn_jax/train.py": None,
+               "experiments/train.py": None,
+               "mrn_jax/offpolicy/trainer.py": "__init__",
+               "mrn_jax/ppo/trainer.py": "__init__"}
+
+
+def row_reads(path: str) -> list[tuple[int, str]]:
+  """``(line, function)`` of each read of an algorithm's row in a file: a
+  call of ``algorithm(...)`` or a use of ``ALGORITHMS``."""
+  with open(path, encoding="utf-8") as f:
+    tree = ast.parse(f.read())
+  found = []
+
+  def visit(node, function):
+    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+      function = node.name
+    called = isinstance(node, ast.Call) and (
+        getattr(node.func, "attr", None) == "algorithm" or
+        getattr(node.func, "id", None) == "algorithm")
+    named = (getattr(node, "id", None) == "ALGORITHMS" or
+             getattr(node, "attr", None) == "ALGORITHMS" or
+             (isinstance(node, ast.alias) and node.name == "ALGORITHMS"))
+    if called or named:
+      found.append((getattr(node, "lineno", 0), function))
+    for child in ast.iter_child_nodes(node):
+      visit(child, function)
+
+  visit(tree, None)
+  return found
+
+
+def test_row_reads_are_found(tmp_path):
+  path = tmp_path / "m.py"
+  path.write_text("from mrn_jax.config import ALGORITHMS\n"
+                  "def f(c):\n  return config_lib.algorithm(c).meta\n")
+  assert row_reads(str(path)) == [(1, None), (3, "f")]
+
+
+def test_only_the_table_the_entries_and_the_builders_read_a_row():
+  reads = {}
+  for folder in ("mrn_jax", "experiments", "benchmarks"):
+    for base, _, files in os.walk(os.path.join(ROOT, folder)):
+      for name in files:
+        if name.endswith(".py"):
+          path = os.path.join(base, name)
+          rel = os.path.relpath(path, ROOT)
+          allowed = ROW_READERS.get(rel, "")
+          bad = [(line, fn) for line, fn in row_reads(path)
+                 if not (rel in ROW_READERS and allowed in (None, fn))]
+          if bad:
+            reads[rel] = bad
+  assert reads == {}
+  assert row_reads(os.path.join(ROOT, "mrn_jax/ppo/trainer.py"))  # read here

@@ -34,9 +34,38 @@ import jax
 import jax.numpy as jnp
 
 from mrn_jax import chunks, meta, pebble, replay, reward
-from mrn_jax.reward_phases import PbRLState, RewardPhases
+from mrn_jax.reward_phases import NoRewardLearning, PbRLState, RewardPhases
 
-__all__ = ["PbRLState", "PbRLPhases", "bilevel_sac_step"]
+__all__ = ["PbRLState", "PbRLPhases", "TrueReward", "bilevel_sac_step"]
+
+
+class TrueReward(NoRewardLearning):
+  """SAC with the true reward: the SAC family's no-preferences hooks.
+
+  Args:
+    run: the run's sizes, seeds and placement.
+    sac_updates: the trainer's ordinary SAC updates (as for
+      :class:`PbRLPhases`).
+  """
+
+  def __init__(self, run, *, sac_updates):
+    super().__init__(run)
+    self.sac_updates = sac_updates
+
+  def reward_for_insert(self, ts, obs, action, true_reward):
+    """New transitions keep the env's reward."""
+    del ts, obs, action
+    return true_reward
+
+  def update_branches(self, ts):
+    """None during the seed steps, then SAC updates on the true reward."""
+    seeding = ts.env_steps <= self.run.config.num_seed_steps
+    branches = [lambda t, k: (t, {}),
+                lambda t, k: self.sac_updates(t, k, use_true_reward=True)]
+    return branches, jnp.where(seeding, 0, 1)
+
+  def meta_block_iterations(self) -> None:
+    return None
 
 
 def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
@@ -72,22 +101,41 @@ class PbRLPhases(RewardPhases):
   config's row of ``mrn_jax.config.ALGORITHMS``: the reward SAC's updates
   see, the update branches, MRN's bilevel step, and what a feedback session
   does to SAC (:meth:`after_session`); the reward learning itself is
-  :class:`mrn_jax.reward_phases.RewardPhases`."""
+  :class:`mrn_jax.reward_phases.RewardPhases`.
+
+  Args:
+    run: the run's sizes, seeds and placement.
+    sac: the SAC learner.
+    sac_updates: the trainer's ordinary SAC updates,
+      ``sac_updates(ts, key, use_true_reward, num_updates=None,
+      batch_reward=None) -> (ts, metrics)``.
+    updates_per_step: SAC updates per iteration of the chunk.
+    surf, rune, meta: the row's flags (SURF's sessions, RUNE's bonus, MRN's
+      bilevel step).
+  """
+
+  def __init__(self, run, *, sac, sac_updates, updates_per_step: int,
+               surf: bool, rune: bool, meta: bool):
+    super().__init__(run, surf=surf)
+    self.sac, self.sac_updates = sac, sac_updates
+    self.updates_per_step = updates_per_step
+    self.rune, self.is_mrn = rune, meta
 
   # -- inside the scan -----------------------------------------------------
   def update_reward(self, ts, batch):
     """The reward the SAC update sees on a batch of the buffer: its stored
     (relabelled) r̂, plus for RUNE β_t · ensemble std of r̂ on the batch,
     with β_t = β_0 (1 − ρ)^t at the current env step t (RUNE's decay)."""
-    if not self.algorithm.rune:
+    if not self.rune:
       return batch.reward
     params, r = ts.pbrl.reward.params, self.config.rune
     bonus = reward.rune_beta(ts.env_steps, r.beta0, r.decay) * (
         reward.reward_std(params, batch.obs, batch.action))
     return batch.reward + bonus
 
-  def reward_for_insert(self, ts, obs, action):
+  def reward_for_insert(self, ts, obs, action, true_reward):
     """The learned reward of new transitions (the buffer stays relabelled)."""
+    del true_reward
     return reward.mean_reward(ts.pbrl.reward.params, obs, action)
 
   def update_branches(self, ts):
@@ -153,7 +201,7 @@ class PbRLPhases(RewardPhases):
     due = self.meta_due(ts)
     sac_or_bilevel = lambda t, k: chunks.switch_with_metrics(
         self.meta_active(t).astype(jnp.int32),
-        [lambda t, k: self.trainer.sac_updates(t, k, False),
+        [lambda t, k: self.sac_updates(t, k, False),
          self._meta_update], t, k)
     ts, metrics, present = chunks.switch_with_metrics(
         due.astype(jnp.int32), [lambda t, k: (t, {}), sac_or_bilevel], ts,
@@ -188,12 +236,12 @@ class PbRLPhases(RewardPhases):
       rewards, stats = jax.lax.cond(
           unsup, intrinsic, lambda b, s: (self.update_reward(ts, b), s),
           batch, stats)
-      sac_state, metrics = self.trainer.sac.update(
+      sac_state, metrics = self.sac.update(
           sac_state, batch._replace(reward=rewards), update_key)
       return (sac_state, stats), {**metrics,
                                   "training/intrinsic_reward": rewards.mean()}
 
-    keys = jax.random.split(key, self.trainer.updates_per_step)
+    keys = jax.random.split(key, self.updates_per_step)
     (sac_state, stats), metrics = jax.lax.scan(
         one, (ts.sac, ts.pbrl.entropy_stats), keys)
     ts = ts.replace(sac=sac_state,
@@ -208,11 +256,11 @@ class PbRLPhases(RewardPhases):
     the switch, :meth:`bilevel_update`)."""
     bilevel_key, rest_key = jax.random.split(key)
     ts, metrics = self._bilevel_step(ts, bilevel_key)
-    n = self.trainer.updates_per_step
+    n = self.updates_per_step
     if n == 1:
       return ts, metrics
     learned = self.reward_fn(ts.pbrl.reward.params)
-    ts, rest = self.trainer.sac_updates(
+    ts, rest = self.sac_updates(
         ts, rest_key, False, num_updates=n - 1,
         batch_reward=lambda batch: learned(batch.obs, batch.action))
     mean = {k: (metrics[k] + (n - 1) * v) / n for k, v in rest.items()}
@@ -231,7 +279,7 @@ class PbRLPhases(RewardPhases):
     learner = ts.pbrl.reward
     with jax.named_scope("bilevel_step"):  # tests/test_train_invariants.py
       params, opt_state, sac_state, metrics = bilevel_sac_step(
-          self.trainer.sac, self.optimizer, learner.params, learner.opt_state,
+          self.sac, self.optimizer, learner.params, learner.opt_state,
           ts.sac, batch, prefs, boot_key, update_key,
           inner_lr=cfg.sac.critic_lr, outer_weight=cfg.meta.outer_weight)
     pbrl = ts.pbrl.replace(reward=learner.replace(params=params,
@@ -253,9 +301,9 @@ class PbRLPhases(RewardPhases):
         ts.buffer, self.reward_fn(ts.pbrl.reward.params)))
 
     def reset_and_catch_up(ts):
-      ts = ts.replace(sac=self.trainer.sac.reset_critic(ts.sac, reset_key))
+      ts = ts.replace(sac=self.sac.reset_critic(ts.sac, reset_key))
       if cfg.unsup.reset_update > 0:
-        ts, _ = self.trainer.sac_updates(
+        ts, _ = self.sac_updates(
             ts, update_key, False, num_updates=cfg.unsup.reset_update,
             batch_reward=lambda batch: self.update_reward(ts, batch))
       return ts
@@ -264,9 +312,9 @@ class PbRLPhases(RewardPhases):
 
   def check_feedback(self, ts) -> None:
     """MRN: ``meta_update`` trusts its labels; check every seed's."""
-    if not self.algorithm.meta:
+    if not self.is_mrn:
       return
-    num_seeds = self.trainer.num_seeds
+    num_seeds = self.run.num_seeds
     counts = jax.device_get(ts.pbrl.prefs.count).reshape(num_seeds)
     labels = jax.device_get(ts.pbrl.prefs.label).reshape(num_seeds, -1)
     for count, seed_labels in zip(counts, labels):

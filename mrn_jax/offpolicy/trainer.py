@@ -98,9 +98,15 @@ class Trainer(RunSetup):
         q_value=lambda params, obs, action: self.sac.critic_apply(
             params, obs, action).min(0),  # the twin minimum SAC acts on
         discount=s.discount))
-    self.pbrl = None
-    if config_lib.is_pbrl(config):
-      self.pbrl = reward_hooks.PbRLPhases(self)
+    row = config_lib.algorithm(config)
+    if row.learns_reward:
+      self.pbrl = reward_hooks.PbRLPhases(
+          self.shape, sac=self.sac, sac_updates=self.sac_updates,
+          updates_per_step=self.updates_per_step, surf=row.surf,
+          rune=row.rune, meta=row.meta)
+    else:
+      self.pbrl = reward_hooks.TrueReward(self.shape,
+                                          sac_updates=self.sac_updates)
 
   # -- state ---------------------------------------------------------------
   def init_state(self, key) -> TrainState:
@@ -115,7 +121,7 @@ class Trainer(RunSetup):
         episode_return=jnp.zeros((n,)),
         recent_returns=jnp.zeros((NUM_RECENT_RETURNS,)),
         num_episodes=jnp.zeros((), jnp.int32),
-        pbrl=None if self.pbrl is None else self.pbrl.init(pbrl_key))
+        pbrl=self.pbrl.init(pbrl_key))
     # Distinct, strongly typed buffers for every leaf (target = critic at
     # init; weakly typed env fields), so the chunk can donate the whole state
     # and its output matches its input without a recompile.
@@ -144,20 +150,15 @@ class Trainer(RunSetup):
     truncation = env_state.info["truncation"]
     terminal = env_state.done * (1.0 - truncation)
     true_reward = env_state.reward
-    if self.pbrl is None:
-      stored_reward = true_reward
-    else:
-      stored_reward = self.pbrl.reward_for_insert(ts, obs, action)
+    stored_reward = self.pbrl.reward_for_insert(ts, obs, action, true_reward)
     transitions = (obs, action, env_state.info["terminal_obs"], true_reward,
                    stored_reward, terminal, truncation)
     # Episode bookkeeping for logging and the teacher's margin.
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes, true_reward,
         env_state.done)
-    pbrl = ts.pbrl
-    if self.pbrl is not None:
-      pbrl = self.pbrl.record_step(pbrl, obs, action, true_reward,
-                                   env_state.done > 0, ts.env_state)
+    pbrl = self.pbrl.record_step(ts.pbrl, obs, action, true_reward,
+                                 env_state.done > 0, ts.env_state)
     return ts.replace(
         env_state=env_state, episode_return=episode_return,
         recent_returns=recent, num_episodes=num_episodes, pbrl=pbrl,
@@ -189,14 +190,7 @@ class Trainer(RunSetup):
     With ``peeled`` true and MRN's bilevel step due, it runs none: the
     block's bilevel step takes its place (:meth:`_run_iterations`).
     """
-    step = ts.env_steps
-    seeding = step <= self.config.num_seed_steps
-    if self.pbrl is None:
-      branches = [lambda t, k: (t, {}),
-                  lambda t, k: self.sac_updates(t, k, use_true_reward=True)]
-      index = jnp.where(seeding, 0, 1)
-    else:
-      branches, index = self.pbrl.update_branches(ts)
+    branches, index = self.pbrl.update_branches(ts)
     if peeled is not None:
       index = jnp.where(peeled & self.pbrl.meta_due(ts), 0, index)
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
@@ -261,7 +255,7 @@ class Trainer(RunSetup):
     step is due in its first iteration, that update runs before the scan.
     """
     n = self.iterations_per_chunk
-    block = None if self.pbrl is None else self.pbrl.meta_block_iterations()
+    block = self.pbrl.meta_block_iterations()
     if block is None:
       return self._run_iterations(ts, n, bilevel=False)
     ts, rows = jax.lax.scan(
@@ -277,17 +271,14 @@ class Trainer(RunSetup):
       metrics["meta/steps"] = counts["meta/outer_loss"]
     metrics["training/updates_fraction"] = updated.mean()
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
-    if ts.pbrl is not None:
-      metrics.update(self.pbrl.chunk_metrics(ts))
+    metrics.update(self.pbrl.chunk_metrics(ts))
     # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
     metrics["health/actor_param_norm"] = optax.tree.norm(ts.sac.actor_params)
     metrics["health/critic_param_norm"] = optax.tree.norm(
         ts.sac.critic_params)
     metrics["health/target_critic_param_norm"] = optax.tree.norm(
         ts.sac.target_critic_params)
-    if ts.pbrl is not None:
-      metrics["health/reward_param_norm"] = optax.tree.norm(
-          ts.pbrl.reward.params)
+    metrics.update(self.pbrl.health_metrics(ts))
     metrics[PRESENT_KEY] = counts
     return ts, metrics
 

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from mrn_jax import gradients
 from mrn_jax.ppo import losses, networks
 from mrn_jax.rl import orthogonal
 
@@ -160,11 +161,11 @@ class PPO:
 
     def step(carry, minibatch):
       params, opt_state = carry
-      grads, metrics = jax.grad(self.loss, has_aux=True)(params, minibatch,
-                                                         clip)
-      updates, opt_state = self.optimizer.update(grads, opt_state, params)
+      (_, metrics), params, opt_state, grads = gradients.gradient_update(
+          self.loss, self.optimizer, has_aux=True)(params, opt_state,
+                                                   minibatch, clip)
       metrics["training/grad_norm"] = optax.tree.norm(grads)
-      return (optax.apply_updates(params, updates), opt_state), metrics
+      return (params, opt_state), metrics
 
     def epoch(carry, epoch_key):
       order = jax.random.permutation(epoch_key, n)[:num_minibatches

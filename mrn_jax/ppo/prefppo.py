@@ -48,7 +48,8 @@ import jax
 import jax.numpy as jnp
 
 from mrn_jax import pebble
-from mrn_jax.reward_phases import PbRLState, RewardPhases
+from mrn_jax.ppo.rollout import learned_reward, true_reward
+from mrn_jax.reward_phases import NoRewardLearning, PbRLState, RewardPhases
 
 
 @flax.struct.dataclass
@@ -72,19 +73,44 @@ def add_visited(visited: VisitedStates, obs: jax.Array) -> VisitedStates:
                        count=visited.count + obs.shape[0])
 
 
-class PrefPPOPhases(RewardPhases):
-  """PrefPPO's phases over a :class:`mrn_jax.ppo.trainer.PPOTrainer`."""
+class TrueReward(NoRewardLearning):
+  """PPO with the env's true reward: the PPO family's no-preferences hooks
+  (the rollout keeps its rewards, the config's epochs)."""
 
-  def __init__(self, trainer):
-    super().__init__(trainer)
+  step_reward = staticmethod(true_reward)  # reward_fn of each env step
+
+  def rollout_rewards(self, ts, obs, rewards, step):
+    del obs, step
+    return rewards, ts, {}, {}
+
+  def num_epochs(self, step) -> None:
+    del step
+    return None
+
+
+class PrefPPOPhases(RewardPhases):
+  """PrefPPO's phases over a :class:`mrn_jax.ppo.trainer.PPOTrainer`.
+
+  Args:
+    run: the run's sizes, seeds and placement.
+    reset_value_head: the learner's ``reset_value_head(params, key)``, run at
+      the first session.
+    surf: whether sessions train the reward with SURF (the row's flag).
+  """
+
+  def __init__(self, run, *, reset_value_head, surf: bool):
+    super().__init__(run, surf=surf)
+    self.reset_value_head = reset_value_head
     cfg = self.config
     # Every state of the unsupervised phase fits (B-Pref keeps them all).
     self.visited_capacity = max(cfg.unsup.num_unsup_steps, cfg.num_envs)
     self.unsup_epochs = cfg.ppo.unsup_num_epochs
 
+  step_reward = staticmethod(learned_reward)  # reward_fn of each env step
+
   def init(self, key) -> PbRLState:
     visited = VisitedStates(
-        obs=jnp.zeros((self.visited_capacity, self.trainer.obs_size)),
+        obs=jnp.zeros((self.visited_capacity, self.run.obs_size)),
         count=jnp.zeros((), jnp.int32))
     return super().init(key).replace(visited=visited)
 
@@ -101,7 +127,7 @@ class PrefPPOPhases(RewardPhases):
     """The rewards PPO learns from for a rollout that started at ``step``:
     in the unsupervised phase the state-entropy reward of its raw ``obs``
     (T, E, obs_size), step by step; after it ``rewards`` (T, E), the learned
-    reward of :data:`mrn_jax.ppo.rollout.REWARD_FNS`.
+    reward of :attr:`step_reward`.
 
     Returns:
       ``(rewards, ts, metrics, present)``: ``present`` marks
@@ -135,6 +161,6 @@ class PrefPPOPhases(RewardPhases):
     otherwise nothing: the next rollout reads the new r̂ from ``ts.pbrl``.
     ``first`` is traced (one program for all sessions)."""
     reset_key, _ = keys
-    reset = lambda t: t.replace(params=self.trainer.learner.reset_value_head(
-        t.params, reset_key))
+    reset = lambda t: t.replace(params=self.reset_value_head(t.params,
+                                                             reset_key))
     return jax.lax.cond(first, reset, lambda t: t, ts)

@@ -11,7 +11,7 @@ statistics of the rollout's start everywhere that rollout is used (acting,
 values, update), so the behaviour log-probabilities stay exact.
 
 The reward PPO learns from is ``reward_fn(ts, obs, action, next_state)``,
-chosen once, in :data:`REWARD_FNS` (or passed in): the env's true reward for
+the reward phases' ``step_reward`` (or passed in): the env's true reward for
 ``ppo``, the learned reward for ``prefppo``, whose preference learning
 (episode store, state-entropy phase, feedback sessions between chunks) is
 ``self.pbrl``, :class:`mrn_jax.ppo.prefppo.PrefPPOPhases`, for the rows of
@@ -35,7 +35,7 @@ from mrn_jax.chunks import (NUM_RECENT_RETURNS, PRESENT_KEY, present_mean,
                             record_episodes)
 from mrn_jax.ppo import learner as learner_lib
 from mrn_jax.ppo import losses, networks, prefppo
-from mrn_jax.ppo.rollout import REWARD_FNS, Transition
+from mrn_jax.ppo.rollout import Transition
 from mrn_jax.run_setup import RunSetup
 
 
@@ -80,17 +80,14 @@ class PPOTrainer(RunSetup):
   Args:
     config: an experiment config with a ``ppo`` section
       (``experiments/configs/ppo.py``).
-    reward_fn: overrides ``REWARD_FNS[config.algo]``.
+    reward_fn: overrides the reward phases' ``step_reward``.
   """
 
   def __init__(self, config, reward_fn: Callable | None = None):
-    if reward_fn is None and config.algo not in REWARD_FNS:
-      raise ValueError(f"no reward for algo {config.algo!r} in REWARD_FNS "
-                       f"({', '.join(REWARD_FNS)}); pass reward_fn")
     super().__init__(config)
-    self.reward_fn = reward_fn or REWARD_FNS[config.algo]
     p = config.ppo
-    learns_reward = config_lib.algorithm(config).learns_reward
+    row = config_lib.algorithm(config)
+    learns_reward = row.learns_reward
     self.learner = learner_lib.PPO(learner_lib.PPOConfig(
         obs_size=self.obs_size, action_size=self.action_size,
         hidden_sizes=(p.hidden_dim,) * p.hidden_depth,
@@ -110,14 +107,20 @@ class PPOTrainer(RunSetup):
                                  self.steps_per_iteration)
     self.install_programs(self._chunk, evaluation.make_evaluator(
         self.eval_env, self._eval_policy, self.episode_length))
-    self.pbrl = prefppo.PrefPPOPhases(self) if learns_reward else None
-    if self.pbrl is not None:  # one compile, not op by op
-      self._init_pbrl = jax.jit(self.pbrl.init)
+    if learns_reward:
+      self.pbrl = prefppo.PrefPPOPhases(
+          self.shape, reset_value_head=self.learner.reset_value_head,
+          surf=row.surf)
+      self._init_pbrl = jax.jit(self.pbrl.init)  # one compile, not op by op
+    else:
+      self.pbrl = prefppo.TrueReward(self.shape)
+      self._init_pbrl = self.pbrl.init
+    self.reward_fn = reward_fn or self.pbrl.step_reward
 
   # -- state ---------------------------------------------------------------
   def init_state(self, key) -> PPOState:
     params_key, env_key, key, *pbrl_key = jax.random.split(
-        key, 3 if self.pbrl is None else 4)
+        key, 4 if self.pbrl.learns else 3)
     params, opt_state = self._init_learner(params_key)
     ts = PPOState(
         params=params, opt_state=opt_state,
@@ -127,7 +130,7 @@ class PPOTrainer(RunSetup):
         episode_return=jnp.zeros((self.config.num_envs,)),
         recent_returns=jnp.zeros((NUM_RECENT_RETURNS,)),
         num_episodes=jnp.zeros((), jnp.int32),
-        pbrl=None if self.pbrl is None else self._init_pbrl(pbrl_key[0]))
+        pbrl=self._init_pbrl(pbrl_key[0] if pbrl_key else None))
     # Distinct, strongly typed buffers, so the chunk can donate the state
     # and its output matches its input without a recompile.
     return jax.tree.map(lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts)
@@ -154,10 +157,9 @@ class PPOTrainer(RunSetup):
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
-    pbrl = ts.pbrl
-    if self.pbrl is not None:  # queries are drawn from these episodes
-      pbrl = self.pbrl.record_step(pbrl, obs, env_action, env_state.reward,
-                                   env_state.done, ts.env_state)
+    pbrl = self.pbrl.record_step(  # queries are drawn from these episodes
+        ts.pbrl, obs, env_action, env_state.reward, env_state.done,
+        ts.env_state)
     ts = ts.replace(env_state=env_state, episode_return=episode_return,
                     recent_returns=recent, num_episodes=num_episodes,
                     env_steps=ts.env_steps + self.config.num_envs, pbrl=pbrl)
@@ -181,12 +183,11 @@ class PPOTrainer(RunSetup):
     step_keys = jax.random.split(key, p.unroll_length + 1)
     ts, rollout = jax.lax.scan(self._env_step, ts.replace(key=step_keys[0]),
                                step_keys[1:])
-    phase_metrics, present, num_epochs = {}, {}, None
-    if self.pbrl is not None:  # the unsupervised phase's reward and epochs
-      rewards, ts, phase_metrics, present = self.pbrl.rollout_rewards(
-          ts, rollout.obs, rollout.reward, start)
-      rollout = rollout._replace(reward=rewards)
-      num_epochs = self.pbrl.num_epochs(start)
+    # PrefPPO: the unsupervised phase's reward and epochs
+    rewards, ts, phase_metrics, present = self.pbrl.rollout_rewards(
+        ts, rollout.obs, rollout.reward, start)
+    rollout = rollout._replace(reward=rewards)
+    num_epochs = self.pbrl.num_epochs(start)
     stats, params = ts.obs_stats, ts.params
     value = lambda obs: self.learner.value(params["value"],
                                            self._normalize(stats, obs))
@@ -223,14 +224,11 @@ class PPOTrainer(RunSetup):
                **present_mean(
                    {k: metrics[k] for k in present}, present)}
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
-    if self.pbrl is not None:
-      metrics.update(self.pbrl.chunk_metrics(ts))
+    metrics.update(self.pbrl.chunk_metrics(ts))
     # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
     metrics["health/policy_param_norm"] = optax.tree.norm(ts.params["policy"])
     metrics["health/value_param_norm"] = optax.tree.norm(ts.params["value"])
-    if self.pbrl is not None:
-      metrics["health/reward_param_norm"] = optax.tree.norm(
-          ts.pbrl.reward.params)
+    metrics.update(self.pbrl.health_metrics(ts))
     metrics[PRESENT_KEY] = {k: p.sum() for k, p in present.items()}
     return ts, metrics
 

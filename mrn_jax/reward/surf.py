@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from mrn_jax import gradients
 from mrn_jax.reward import losses, model
 from mrn_jax.reward.preferences import PreferenceDataset
 
@@ -156,7 +157,7 @@ def make_surf_trainer(optimizer: optax.GradientTransformation, *,
            u_mask.sum(-1))
     return jnp.sum(member_loss), aux
 
-  grad_fn = jax.grad(loss_fn, has_aux=True)
+  update = gradients.gradient_update(loss_fn, optimizer, has_aux=True)
 
   def train(state, labelled, unlabelled, num_iters, key):
     members = model.ensemble_size(state.params)
@@ -180,9 +181,8 @@ def make_surf_trainer(optimizer: optax.GradientTransformation, *,
       unlabelled_batch = (unlabelled.obs0[idx_u], unlabelled.action0[idx_u],
                           unlabelled.obs1[idx_u], unlabelled.action1[idx_u],
                           mask_u)
-      grads, aux = grad_fn(params, labelled_batch, unlabelled_batch, key_crop)
-      updates, opt_state = optimizer.update(grads, opt_state, params)
-      params = optax.apply_updates(params, updates)
+      (_, aux), params, opt_state, _ = update(
+          params, opt_state, labelled_batch, unlabelled_batch, key_crop)
       sums = jax.tree.map(jnp.add, sums, aux)
       return (params, opt_state, key, order_l, pos_l, order_u, pos_u, sums)
 

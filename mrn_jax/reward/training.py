@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from mrn_jax import gradients
 from mrn_jax.reward import losses, model
 from mrn_jax.reward.preferences import PreferenceDataset
 
@@ -87,7 +88,7 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
     loss, correct = _member_losses(params, *batch)
     return jnp.sum(loss), (loss, correct)
 
-  grad_fn = jax.grad(summed_loss, has_aux=True)
+  update = gradients.gradient_update(summed_loss, optimizer, has_aux=True)
 
   def train(state: model.RewardLearnerState, dataset: PreferenceDataset,
             key: jax.Array):
@@ -107,9 +108,8 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
       batch = (dataset.obs0[index], dataset.action0[index],
                dataset.obs1[index], dataset.action1[index],
                dataset.label[index], mask)
-      grads, (loss, correct) = grad_fn(params, *batch)
-      updates, opt_state = optimizer.update(grads, opt_state, params)
-      params = optax.apply_updates(params, updates)
+      (_, (loss, correct)), params, opt_state, _ = update(params, opt_state,
+                                                          *batch)
       return (params, opt_state, order, loss_sum + loss, correct_sum + correct)
 
     def epoch(carry):

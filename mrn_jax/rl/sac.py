@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from mrn_jax import gradients
 from mrn_jax.rl import networks
 
 
@@ -172,31 +173,26 @@ class SAC:
   def critic_step(self, state: SACState, batch: Transition, key):
     """One Adam step of the critic on the TD loss; returns (state, metrics)."""
     bootstrap = self.bootstrap(state, batch.next_obs, batch.discount, key)
-    loss, grads = jax.value_and_grad(self.critic_loss)(
-        state.critic_params, batch.obs, batch.action, batch.reward, bootstrap)
-    updates, opt_state = self.critic_optimizer.update(
-        grads, state.critic_opt_state, state.critic_params)
-    state = state.replace(
-        critic_params=optax.apply_updates(state.critic_params, updates),
-        critic_opt_state=opt_state)
+    loss, params, opt_state, _ = gradients.gradient_update(
+        self.critic_loss, self.critic_optimizer)(
+            state.critic_params, state.critic_opt_state, batch.obs,
+            batch.action, batch.reward, bootstrap)
+    state = state.replace(critic_params=params, critic_opt_state=opt_state)
     return state, {"training/critic_loss": loss}
 
   def actor_and_alpha_step(self, state: SACState, obs, key):
     """One Adam step of the actor, then of log α (B-Pref's order)."""
-    (loss, log_prob), grads = jax.value_and_grad(self.actor_loss,
-                                                 has_aux=True)(
-        state.actor_params, state.critic_params, state.log_alpha, obs, key)
-    updates, actor_opt_state = self.actor_optimizer.update(
-        grads, state.actor_opt_state, state.actor_params)
-    actor_params = optax.apply_updates(state.actor_params, updates)
-    a_loss, a_grad = jax.value_and_grad(self.alpha_loss)(state.log_alpha,
-                                                         log_prob)
-    a_updates, alpha_opt_state = self.alpha_optimizer.update(
-        a_grad, state.alpha_opt_state, state.log_alpha)
+    (loss, log_prob), actor_params, actor_opt_state, _ = (
+        gradients.gradient_update(self.actor_loss, self.actor_optimizer,
+                                  has_aux=True)(
+            state.actor_params, state.actor_opt_state, state.critic_params,
+            state.log_alpha, obs, key))
+    a_loss, log_alpha, alpha_opt_state, _ = gradients.gradient_update(
+        self.alpha_loss, self.alpha_optimizer)(
+            state.log_alpha, state.alpha_opt_state, log_prob)
     state = state.replace(
         actor_params=actor_params, actor_opt_state=actor_opt_state,
-        log_alpha=optax.apply_updates(state.log_alpha, a_updates),
-        alpha_opt_state=alpha_opt_state)
+        log_alpha=log_alpha, alpha_opt_state=alpha_opt_state)
     metrics = {"training/actor_loss": loss, "training/alpha_loss": a_loss,
                "training/alpha": jnp.exp(state.log_alpha),
                "training/entropy": -log_prob.mean()}
