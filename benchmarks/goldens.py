@@ -69,7 +69,7 @@ def lowered(trainer, ts):
   programs["train_chunk"] = trainer.train_chunk.lower(ts)
   programs["evaluate"] = trainer.evaluate.lower(
       *trainer.eval_args(ts, trainer.eval_keys(0)))
-  phases = getattr(trainer, "pbrl", None)
+  phases = getattr(trainer, "reward_phases", getattr(trainer, "pbrl", None))
   if phases is not None and getattr(phases, "learns", True):
     programs["feedback"] = phases.feedback.lower(*phases.feedback_args(ts, 0))
 from mrn_jax import config as config_lib

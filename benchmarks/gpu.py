@@ -59,21 +59,21 @@ def bench_mrn(results: dict, num_seeds: int, smoke: bool, rounds: int):
   chunk = trainer.train_chunk.lower(ts).compile()
   results[f"compile_s/chunk/{name}"] = time.perf_counter() - start
   start = time.perf_counter()
-  trainer.pbrl.feedback = trainer.pbrl.feedback.lower(
-      *trainer.pbrl.feedback_args(ts, 0)).compile()
+  trainer.reward_phases.feedback = trainer.reward_phases.feedback.lower(
+      *trainer.reward_phases.feedback_args(ts, 0)).compile()
   results[f"compile_s/feedback/{name}"] = time.perf_counter() - start
   step, chunk_s = 0, []
   while len(chunk_s) < rounds:
-    ts, _ = trainer.pbrl.before_chunk(ts, step)
+    ts, _ = trainer.reward_phases.before_chunk(ts, step)
     start = time.perf_counter()
     ts, metrics = chunk(ts)
     jax.block_until_ready(metrics)
-    if step > trainer.pbrl.unsup_end:  # after the first session
+    if step > trainer.reward_phases.unsup_end:  # after the first session
       chunk_s.append(time.perf_counter() - start)
       assert float(jnp.min(metrics["meta/steps"])) >= 1, "no bilevel step"
     step += config.log_frequency
   start = time.perf_counter()  # one later session (no critic reset)
-  ts, _ = trainer.pbrl.feedback(*trainer.pbrl.feedback_args(ts, step))
+  ts, _ = trainer.reward_phases.feedback(*trainer.reward_phases.feedback_args(ts, step))
   jax.block_until_ready(ts)
   session_s = time.perf_counter() - start
   results[f"feedback_session_s/{name}"] = session_s

@@ -92,14 +92,14 @@ def _build(name: str, hidden: tuple[int, ...]):
     for _ in range(2):  # seed and unsupervised chunks fill the buffer
       box["ts"], _ = trainer.train_chunk(box["ts"])
     if name == "chunk":  # labels, so the chunks run MRN's bilevel steps
-      box["ts"], _ = trainer.pbrl.feedback(box["ts"], jax.random.key(0),
+      box["ts"], _ = trainer.reward_phases.feedback(box["ts"], jax.random.key(0),
                                            jnp.asarray(True))
 
     def run(i):
       if name == "chunk":
         box["ts"], metrics = trainer.train_chunk(box["ts"])
       else:
-        box["ts"], metrics = trainer.pbrl.feedback(
+        box["ts"], metrics = trainer.reward_phases.feedback(
             box["ts"], jax.random.key(i), jnp.asarray(True))
       return metrics
     return run

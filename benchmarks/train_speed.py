@@ -88,9 +88,9 @@ class _Run:
     line = f"chunk {results[f'compile_s/chunk/{self.name}']:.1f} s"
     self.feedback = None
     key = jax.random.PRNGKey(1)
-    if trainer.pbrl.learns:
+    if trainer.reward_phases.learns:
       start = time.perf_counter()
-      self.feedback = trainer.pbrl.feedback.lower(
+      self.feedback = trainer.reward_phases.feedback.lower(
           ts, key, jnp.asarray(True)).compile()
       results[f"compile_s/feedback/{self.name}"] = (time.perf_counter() -
                                                     start)
@@ -99,7 +99,7 @@ class _Run:
     self.ts = self._past_first_feedback(ts)
 
   def _past_first_feedback(self, ts):
-    cfg, pbrl = self.config, self.trainer.pbrl
+    cfg, pbrl = self.config, self.trainer.reward_phases
     step = 0
     while step <= cfg.num_seed_steps + cfg.unsup.num_unsup_steps:
       if pbrl.learns and step == pbrl.unsup_end:
@@ -114,7 +114,7 @@ class _Run:
 
   @property
   def is_mrn(self) -> bool:
-    return getattr(self.trainer.pbrl, "is_mrn", False)
+    return getattr(self.trainer.reward_phases, "is_mrn", False)
 
   def start_steps(self) -> dict:
     """Start steps of a chunk without and (MRN) with a bilevel step."""
@@ -185,19 +185,19 @@ class _OnPolicyRun:
     results[f"compile_s/chunk/{self.name}"] = time.perf_counter() - start
     line = f"chunk {results[f'compile_s/chunk/{self.name}']:.1f} s"
     self.feedback = None
-    if trainer.pbrl.learns:
-      args = trainer.pbrl.feedback_args(ts, 0)
+    if trainer.reward_phases.learns:
+      args = trainer.reward_phases.feedback_args(ts, 0)
       start = time.perf_counter()
-      self.feedback = trainer.pbrl.feedback.lower(*args).compile()
+      self.feedback = trainer.reward_phases.feedback.lower(*args).compile()
       results[f"compile_s/feedback/{self.name}"] = (time.perf_counter() -
                                                     start)
       line += f", feedback {results[f'compile_s/feedback/{self.name}']:.1f} s"
     print(f"  train {self.name:24s}: compiled: {line}", flush=True)
-    if trainer.pbrl.learns:  # past the unsupervised phase and the
+    if trainer.reward_phases.learns:  # past the unsupervised phase and the
       # first session, so the timed chunks train on the learned reward
-      while int(ts.env_steps) < trainer.pbrl.unsup_end:
+      while int(ts.env_steps) < trainer.reward_phases.unsup_end:
         ts, _ = self.chunk(ts)
-      ts, _ = self.feedback(*trainer.pbrl.feedback_args(
+      ts, _ = self.feedback(*trainer.reward_phases.feedback_args(
           ts, int(ts.env_steps)))
       print(f"  train {self.name:24s}: past the unsupervised phase "
             f"({int(ts.env_steps)} steps) and the first session", flush=True)
@@ -208,7 +208,7 @@ class _OnPolicyRun:
     self.ts, metrics = jax.block_until_ready(self.chunk(self.ts))
     self.times["plain"].append(time.perf_counter() - start)
     if self.feedback is not None:
-      args = self.trainer.pbrl.feedback_args(self.ts, round_index)
+      args = self.trainer.reward_phases.feedback_args(self.ts, round_index)
       start = time.perf_counter()
       self.ts, metrics = jax.block_until_ready(self.feedback(*args))
       self.times["session"].append(time.perf_counter() - start)

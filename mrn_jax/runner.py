@@ -168,7 +168,7 @@ def _feedback_watch(trainer, watchdog, step: int):
   labels (that takes as long as it takes), and none between sessions (those
   calls return at once: timed, their zeros would set the sessions'
   deadline to the floor ``watchdog_min_s``)."""
-  if trainer.pbrl.waits_for_human or not trainer.pbrl.session_due(step):
+  if trainer.reward_phases.waits_for_human or not trainer.reward_phases.session_due(step):
     return contextlib.nullcontext()
   return watchdog.watch("feedback", step, f"feedback session at step {step}")
 
@@ -180,10 +180,10 @@ def _compile(trainer, ts, step: int, watchdog) -> None:
   keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
-  if (trainer.pbrl.learns and step < config.num_train_steps
-      and not trainer.pbrl.waits_for_human):  # a person's: two programs
-    programs.append(("feedback session", "feedback", trainer.pbrl,
-                     trainer.pbrl.feedback_args(ts, 0)))
+  if (trainer.reward_phases.learns and step < config.num_train_steps
+      and not trainer.reward_phases.waits_for_human):  # a person's: two programs
+    programs.append(("feedback session", "feedback", trainer.reward_phases,
+                     trainer.reward_phases.feedback_args(ts, 0)))
   names = ", ".join(p[0] for p in programs)
   _say(f"compiling {len(programs)} programs ({names})…", end="")
   start = time.perf_counter()
@@ -287,7 +287,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
     complete = restored is not None and step == config.num_train_steps
     if not complete:  # a person's label server (if one labels),
       # first, so its URL is printed before the minutes of compiling
-      trainer.pbrl.open(workdir, should_stop=lambda: stop.received is not None,
+      trainer.reward_phases.open(workdir, should_stop=lambda: stop.received is not None,
                         before_session=lambda: log is not None and log.flush())
     if not complete:
       _compile(trainer, ts, step, watchdog)
@@ -316,7 +316,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
         raise Stopped(reason, step, ckpt.directory)
       try:
         with _feedback_watch(trainer, watchdog, step):
-          ts, extra = trainer.pbrl.before_chunk(ts, step)
+          ts, extra = trainer.reward_phases.before_chunk(ts, step)
       except LabellingInterrupted:
         continue  # the stop above saves the checkpoint; labels are kept
       except LabellingFailed as e:  # the page and the console were told
@@ -327,7 +327,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
             "labels given are in labels.jsonl; relaunch to resume") from None
       start = time.perf_counter()
       end = step + config.log_frequency
-      with watchdog.watch(_chunk_kind(config, step, trainer.pbrl.learns), step,
+      with watchdog.watch(_chunk_kind(config, step, trainer.reward_phases.learns), step,
                           f"train chunk of steps {step}-{end}"):
         ts, metrics = trainer.train_chunk(ts)
         per_seed = chunks.host_metrics(metrics, trainer.num_seeds)
@@ -369,7 +369,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
   finally:
     stop.__exit__()
     watchdog.stop()
-    trainer.pbrl.close()
+    trainer.reward_phases.close()
     if log is not None:
       log.close()
   return logger_lib.seed_mean(last)

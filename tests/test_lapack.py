@@ -107,7 +107,7 @@ def test_probe_trainer_programs_have_no_fanout_lapack(probe_trainer):
   programs = {
       "train_chunk": trainer.train_chunk.lower(ts),
       "evaluate": trainer.evaluate.lower(ts.sac.actor_params, key),
-      "feedback": trainer.pbrl.feedback.lower(ts, key, jnp.asarray(True)),
+      "feedback": trainer.reward_phases.feedback.lower(ts, key, jnp.asarray(True)),
   }
   for name, lowered in programs.items():
     assert lapack_check.fanout_calls(lowered.as_text()) == [], name

@@ -130,7 +130,7 @@ def test_first_session_resets_the_value_head_only(probe):
       f.name: None for f in dataclasses.fields(PPOState)
       if f.name != "params"})
   keys = list(jax.random.split(jax.random.PRNGKey(5), 2))
-  after_session = jax.jit(trainer.pbrl.after_session)
+  after_session = jax.jit(trainer.reward_phases.after_session)
   first = jax.device_get(after_session(ts, jnp.asarray(True), keys).params)
   later = jax.device_get(after_session(ts, jnp.asarray(False), keys).params)
   before = jax.device_get(ts.params)

@@ -43,7 +43,7 @@ def _drive(trainer, ts):
   """The train loop's chunks and sessions, recording host metrics."""
   rows = []
   for step in range(0, trainer.config.num_train_steps, CHUNK):
-    ts, extra = trainer.pbrl.before_chunk(ts, step)
+    ts, extra = trainer.reward_phases.before_chunk(ts, step)
     ts, metrics = trainer.train_chunk(ts)
     rows.append([{**m, **e} for m, e in zip(
         chunks.host_metrics(metrics, trainer.num_seeds), extra)])
@@ -105,7 +105,7 @@ def test_a_seed_without_labels_left_skips_its_session_and_bilevel_steps(
   ts = ts.replace(env_steps=jnp.asarray(2 * CHUNK, ts.env_steps.dtype),
                   pbrl=ts.pbrl.replace(total_feedback=spent))
   before = jax.tree.map(np.asarray, jax.device_get(ts))
-  ts, extra = seeded.pbrl.before_chunk(ts, 2 * CHUNK)
+  ts, extra = seeded.reward_phases.before_chunk(ts, 2 * CHUNK)
   assert extra[1] == {} and extra[0]["pbrl/labelled"] == 5
   assert ts.pbrl.total_feedback.tolist() == [7, 12]
   for a, b in zip(jax.tree.leaves(seeds.unstack(ts, 1)),

@@ -162,7 +162,7 @@ def test_k_center_selection_in_the_trainer(tmp_path):
     ts = ckpt.restore(300, jax.eval_shape(trainer.init_state,
                                           jax.random.PRNGKey(0)))
     assert int(ts.pbrl.total_feedback) == 5 and int(ts.pbrl.prefs.count) == 5
-    ts, (metrics,) = trainer.pbrl.before_chunk(ts, 300)
+    ts, (metrics,) = trainer.reward_phases.before_chunk(ts, 300)
     assert metrics["pbrl/labelled"] == 5, (feed_type, metrics)
     assert int(ts.pbrl.total_feedback) == 10, feed_type
     assert int(ts.pbrl.prefs.count) == 10, feed_type
@@ -211,10 +211,10 @@ def test_rune_update_sees_the_decaying_bonus():
   std = reward.reward_std(ts.pbrl.reward.params, batch.obs, batch.action)
   assert float(std.min()) > 0
   for step in (0, 200_000):
-    seen = trainer.pbrl.update_reward(
+    seen = trainer.reward_phases.update_reward(
         ts.replace(env_steps=jnp.asarray(step, jnp.int32)), batch)
     beta = 0.05 * (1 - 1e-5) ** step
     np.testing.assert_allclose(seen, batch.reward + beta * std, rtol=1e-5,
                                atol=1e-7)
-  plain = train.make_trainer(_probe(pebble)).pbrl.update_reward(ts, batch)
+  plain = train.make_trainer(_probe(pebble)).reward_phases.update_reward(ts, batch)
   np.testing.assert_array_equal(plain, batch.reward)

@@ -58,18 +58,18 @@ def _host(tree):
 def run():
   trainer = train.make_trainer(_config())
   firsts = []
-  feedback = trainer.pbrl.feedback
+  feedback = trainer.reward_phases.feedback
 
   def recording_feedback(ts, key, first):
     firsts.append(bool(first))
     return feedback(ts, key, first)
 
-  trainer.pbrl.feedback = recording_feedback
+  trainer.reward_phases.feedback = recording_feedback
   ts = trainer.init_state(jax.random.PRNGKey(0))
   chunks = []
   for step in range(0, trainer.config.num_train_steps, CHUNK):
     before = _host(ts)
-    ts, (extra,) = trainer.pbrl.before_chunk(ts, step)
+    ts, (extra,) = trainer.reward_phases.before_chunk(ts, step)
     after_session = _host(ts)
     ts, metrics = trainer.train_chunk(ts)
     chunks.append(dict(step=step, before=before, session=after_session,
@@ -136,7 +136,7 @@ def test_one_env_at_ratio_one_keeps_the_official_schedule():
   config.num_train_steps = 300
   trainer = train.make_trainer(config)
   assert trainer.updates_per_step == 1
-  pbrl = trainer.pbrl
+  pbrl = trainer.reward_phases
   update, session, bilevel = _official_schedule(config)
   ours_update = [bool(pbrl.update_branches(_At(t))[1] == 1)
                  for t in range(config.num_train_steps)]
@@ -374,4 +374,4 @@ def test_bilevel_step_and_relabel_run_once_per_block_not_per_iteration(run):
   block = trainer.config.meta.num_meta_steps // NUM_ENVS
   assert _trip_counts(jaxpr, "bilevel_step") == {ITERATIONS // block}
   assert _trip_counts(jaxpr, "relabel") == {ITERATIONS // block}
-  assert trainer.pbrl.meta_block_iterations() == block
+  assert trainer.reward_phases.meta_block_iterations() == block

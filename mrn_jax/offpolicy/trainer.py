@@ -42,7 +42,8 @@ class TrainState:
     episode_return: (num_envs,) true return of the running episodes.
     recent_returns: true returns of the last finished training episodes.
     num_episodes: finished training episodes.
-    pbrl: the preference learner (PEBBLE/MRN), ``None`` for SAC.
+    pbrl: the preference learner's state (PEBBLE/MRN; ``reward_phases``),
+      ``None`` for SAC.
   """
 
   sac: sac_lib.SACState
@@ -100,12 +101,12 @@ class Trainer(RunSetup):
         discount=s.discount))
     row = config_lib.algorithm(config)
     if row.learns_reward:
-      self.pbrl = reward_hooks.PbRLPhases(
+      self.reward_phases = reward_hooks.PbRLPhases(
           self.shape, sac=self.sac, sac_updates=self.sac_updates,
           updates_per_step=self.updates_per_step, surf=row.surf,
           rune=row.rune, meta=row.meta)
     else:
-      self.pbrl = reward_hooks.TrueReward(self.shape,
+      self.reward_phases = reward_hooks.TrueReward(self.shape,
                                           sac_updates=self.sac_updates)
 
   # -- state ---------------------------------------------------------------
@@ -121,7 +122,7 @@ class Trainer(RunSetup):
         episode_return=jnp.zeros((n,)),
         recent_returns=jnp.zeros((NUM_RECENT_RETURNS,)),
         num_episodes=jnp.zeros((), jnp.int32),
-        pbrl=self.pbrl.init(pbrl_key))
+        pbrl=self.reward_phases.init(pbrl_key))
     # Distinct, strongly typed buffers for every leaf (target = critic at
     # init; weakly typed env fields), so the chunk can donate the whole state
     # and its output matches its input without a recompile.
@@ -150,14 +151,14 @@ class Trainer(RunSetup):
     truncation = env_state.info["truncation"]
     terminal = env_state.done * (1.0 - truncation)
     true_reward = env_state.reward
-    stored_reward = self.pbrl.reward_for_insert(ts, obs, action, true_reward)
+    stored_reward = self.reward_phases.reward_for_insert(ts, obs, action, true_reward)
     transitions = (obs, action, env_state.info["terminal_obs"], true_reward,
                    stored_reward, terminal, truncation)
     # Episode bookkeeping for logging and the teacher's margin.
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes, true_reward,
         env_state.done)
-    pbrl = self.pbrl.record_step(ts.pbrl, obs, action, true_reward,
+    pbrl = self.reward_phases.record_step(ts.pbrl, obs, action, true_reward,
                                  env_state.done > 0, ts.env_state)
     return ts.replace(
         env_state=env_state, episode_return=episode_return,
@@ -190,9 +191,9 @@ class Trainer(RunSetup):
     With ``peeled`` true and MRN's bilevel step due, it runs none: the
     block's bilevel step takes its place (:meth:`_run_iterations`).
     """
-    branches, index = self.pbrl.update_branches(ts)
+    branches, index = self.reward_phases.update_branches(ts)
     if peeled is not None:
-      index = jnp.where(peeled & self.pbrl.meta_due(ts), 0, index)
+      index = jnp.where(peeled & self.reward_phases.meta_due(ts), 0, index)
     ts, metrics, present = switch_with_metrics(index, branches, ts, key)
     return ts, metrics, present, (index > 0).astype(jnp.float32)
 
@@ -235,7 +236,7 @@ class Trainer(RunSetup):
     peeled = None
     if bilevel:
       _, _, update_key = self._iteration_keys(ts)  # the first iteration's
-      ts, *meta = self.pbrl.bilevel_update(ts, update_key)
+      ts, *meta = self.reward_phases.bilevel_update(ts, update_key)
       peeled = jnp.arange(length) == 0
     none = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype),
@@ -255,7 +256,7 @@ class Trainer(RunSetup):
     step is due in its first iteration, that update runs before the scan.
     """
     n = self.iterations_per_chunk
-    block = self.pbrl.meta_block_iterations()
+    block = self.reward_phases.meta_block_iterations()
     if block is None:
       return self._run_iterations(ts, n, bilevel=False)
     ts, rows = jax.lax.scan(
@@ -271,14 +272,14 @@ class Trainer(RunSetup):
       metrics["meta/steps"] = counts["meta/outer_loss"]
     metrics["training/updates_fraction"] = updated.mean()
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
-    metrics.update(self.pbrl.chunk_metrics(ts))
+    metrics.update(self.reward_phases.chunk_metrics(ts))
     # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
     metrics["health/actor_param_norm"] = optax.tree.norm(ts.sac.actor_params)
     metrics["health/critic_param_norm"] = optax.tree.norm(
         ts.sac.critic_params)
     metrics["health/target_critic_param_norm"] = optax.tree.norm(
         ts.sac.target_critic_params)
-    metrics.update(self.pbrl.health_metrics(ts))
+    metrics.update(self.reward_phases.health_metrics(ts))
     metrics[PRESENT_KEY] = counts
     return ts, metrics
 

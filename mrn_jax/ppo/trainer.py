@@ -14,8 +14,9 @@ The reward PPO learns from is ``reward_fn(ts, obs, action, next_state)``,
 the reward phases' ``step_reward`` (or passed in): the env's true reward for
 ``ppo``, the learned reward for ``prefppo``, whose preference learning
 (episode store, state-entropy phase, feedback sessions between chunks) is
-``self.pbrl``, :class:`mrn_jax.ppo.prefppo.PrefPPOPhases`, for the rows of
-``mrn_jax.config.ALGORITHMS`` that learn their reward. Episode bookkeeping
+``self.reward_phases``: :class:`mrn_jax.ppo.prefppo.PrefPPOPhases` for the
+rows that learn their reward, else :class:`mrn_jax.ppo.prefppo.TrueReward`.
+Episode bookkeeping
 always uses the true reward. With ``num_seeds`` > 1 the chunk, the
 evaluation and the feedback sessions are vmapped over a leading seed axis
 (:mod:`mrn_jax.seeds`).
@@ -53,7 +54,8 @@ class PPOState:
     episode_return: (num_envs,) true return of the running episodes.
     recent_returns: true returns of the last finished training episodes.
     num_episodes: finished training episodes.
-    pbrl: the preference learner (PrefPPO), ``None`` for PPO.
+    pbrl: the preference learner's state (PrefPPO; ``reward_phases``),
+      ``None`` for PPO.
   """
 
   params: Any
@@ -75,7 +77,7 @@ class PPOTrainer(RunSetup):
   Gives the host loop (:mod:`mrn_jax.runner`) what the SAC family's trainer
   gives it: ``init_run_state``, ``train_chunk``, ``evaluate`` /
   ``eval_args`` / ``eval_keys`` / ``run_eval``, ``placement``, ``seeds``,
-  ``pbrl``.
+  ``reward_phases``.
 
   Args:
     config: an experiment config with a ``ppo`` section
@@ -108,19 +110,19 @@ class PPOTrainer(RunSetup):
     self.install_programs(self._chunk, evaluation.make_evaluator(
         self.eval_env, self._eval_policy, self.episode_length))
     if learns_reward:
-      self.pbrl = prefppo.PrefPPOPhases(
+      self.reward_phases = prefppo.PrefPPOPhases(
           self.shape, reset_value_head=self.learner.reset_value_head,
           surf=row.surf)
-      self._init_pbrl = jax.jit(self.pbrl.init)  # one compile, not op by op
+      self._init_pbrl = jax.jit(self.reward_phases.init)  # one compile, not op by op
     else:
-      self.pbrl = prefppo.TrueReward(self.shape)
-      self._init_pbrl = self.pbrl.init
-    self.reward_fn = reward_fn or self.pbrl.step_reward
+      self.reward_phases = prefppo.TrueReward(self.shape)
+      self._init_pbrl = self.reward_phases.init
+    self.reward_fn = reward_fn or self.reward_phases.step_reward
 
   # -- state ---------------------------------------------------------------
   def init_state(self, key) -> PPOState:
     params_key, env_key, key, *pbrl_key = jax.random.split(
-        key, 4 if self.pbrl.learns else 3)
+        key, 4 if self.reward_phases.learns else 3)
     params, opt_state = self._init_learner(params_key)
     ts = PPOState(
         params=params, opt_state=opt_state,
@@ -157,7 +159,7 @@ class PPOTrainer(RunSetup):
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
-    pbrl = self.pbrl.record_step(  # queries are drawn from these episodes
+    pbrl = self.reward_phases.record_step(  # queries are drawn from these episodes
         ts.pbrl, obs, env_action, env_state.reward, env_state.done,
         ts.env_state)
     ts = ts.replace(env_state=env_state, episode_return=episode_return,
@@ -184,10 +186,10 @@ class PPOTrainer(RunSetup):
     ts, rollout = jax.lax.scan(self._env_step, ts.replace(key=step_keys[0]),
                                step_keys[1:])
     # PrefPPO: the unsupervised phase's reward and epochs
-    rewards, ts, phase_metrics, present = self.pbrl.rollout_rewards(
+    rewards, ts, phase_metrics, present = self.reward_phases.rollout_rewards(
         ts, rollout.obs, rollout.reward, start)
     rollout = rollout._replace(reward=rewards)
-    num_epochs = self.pbrl.num_epochs(start)
+    num_epochs = self.reward_phases.num_epochs(start)
     stats, params = ts.obs_stats, ts.params
     value = lambda obs: self.learner.value(params["value"],
                                            self._normalize(stats, obs))
@@ -224,11 +226,11 @@ class PPOTrainer(RunSetup):
                **present_mean(
                    {k: metrics[k] for k in present}, present)}
     metrics["training/episode_return_recent"] = ts.recent_returns[0]
-    metrics.update(self.pbrl.chunk_metrics(ts))
+    metrics.update(self.reward_phases.chunk_metrics(ts))
     # Health, checked on the host once per chunk (train()'s NaN/Inf guard).
     metrics["health/policy_param_norm"] = optax.tree.norm(ts.params["policy"])
     metrics["health/value_param_norm"] = optax.tree.norm(ts.params["value"])
-    metrics.update(self.pbrl.health_metrics(ts))
+    metrics.update(self.reward_phases.health_metrics(ts))
     metrics[PRESENT_KEY] = {k: p.sum() for k, p in present.items()}
     return ts, metrics
 
