@@ -52,6 +52,11 @@ class RunSetup:
   """The envs, sizes, seeds and placement of a run; a family's trainer
   builds on it and installs its programs with :meth:`install_programs`.
 
+  The trainer adds what the host loop (:mod:`mrn_jax.runner`) and rendering
+  call: ``init_state(key)``, ``eval_args(ts, keys)`` (the arguments of
+  :attr:`evaluate`, policy parameters first), ``eval_policy(params, obs)``
+  and ``reward_phases`` (:mod:`mrn_jax.reward_phases`).
+
   Attributes:
     config: the experiment config.
     episode_length: the task's episode length (after ``env_overrides``).

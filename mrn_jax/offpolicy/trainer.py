@@ -284,6 +284,11 @@ class Trainer(RunSetup):
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------
+  @property
+  def eval_policy(self):
+    """The deterministic policy, ``eval_policy(actor_params, obs)``."""
+    return self.sac.deterministic_action
+
   def eval_args(self, ts: TrainState, keys):
     """The arguments of :attr:`evaluate` for evaluation keys ``keys``."""
     return ts.sac.actor_params, keys, ts.sac.critic_params

@@ -108,7 +108,7 @@ class PPOTrainer(RunSetup):
     self.iterations_per_chunk = (config.log_frequency //
                                  self.steps_per_iteration)
     self.install_programs(self._chunk, evaluation.make_evaluator(
-        self.eval_env, self._eval_policy, self.episode_length))
+        self.eval_env, self.eval_policy, self.episode_length))
     if learns_reward:
       self.reward_phases = prefppo.PrefPPOPhases(
           self.shape, reset_value_head=self.learner.reset_value_head,
@@ -235,7 +235,8 @@ class PPOTrainer(RunSetup):
     return ts, metrics
 
   # -- evaluation ----------------------------------------------------------
-  def _eval_policy(self, policy_args, obs):
+  def eval_policy(self, policy_args, obs):
+    """The deterministic action on normalised observations."""
     policy_params, stats = policy_args
     return self.learner.deterministic_action(policy_params,
                                              self._normalize(stats, obs))

@@ -22,10 +22,7 @@ def policy_of(trainer, state):
   """``(policy_fn, params)``: the deterministic policy ``trainer``
   evaluates with (SAC's mean action; PPO's on normalised observations),
   for one seed's ``state``."""
-  params = trainer.eval_args(state, None)[0]
-  if hasattr(trainer, "sac"):
-    return trainer.sac.deterministic_action, params
-  return trainer._eval_policy, params  # pylint: disable=protected-access
+  return trainer.eval_policy, trainer.eval_args(state, None)[0]
 
 
 def control_fps(env) -> float:
