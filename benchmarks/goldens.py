@@ -4,6 +4,10 @@ Usage::
 
   python benchmarks/goldens.py record --out goldens/before [--cases mrn,ppo]
   python benchmarks/goldens.py compare goldens/before goldens/after
+  # a checkpoint of one code resumed by another:
+  python benchmarks/goldens.py record --out goldens/resumed --stop_chunks 3
+  python benchmarks/goldens.py resume --out goldens/resumed   # other code
+  python benchmarks/goldens.py compare goldens/before goldens/resumed
 
 ``record`` runs, each in a fresh process of the ``mrn_jax`` this Python
 imports (run it from a checkout, or a ``git worktree`` of an older commit
@@ -17,8 +21,12 @@ first bilevel steps, and keeps what must not change when code is moved:
   chunk, evaluation and, with a learned reward, the feedback session),
   without debug locations.
 
-``compare`` says, case by case, which of these differ, and exits 1 if any
-does. It is how a refactor shows that results did not change, bit for bit.
+``record --stop_chunks N`` stops each run at its N-th chunk boundary (a
+checkpoint, no programs lowered); ``resume`` finishes those runs with the
+``mrn_jax`` it imports and keeps the same files (but the programs).
+``compare`` says, case by case, which of these differ (programs only where
+both sides have them), and exits 1 if any does. It is how a refactor shows
+that results did not change, bit for bit.
 Never time anything beside it: it is only for equality.
 """
 
@@ -63,7 +71,14 @@ config = variant.get_config("probe")
 config.update_from_flattened_dict(json.loads({changes!r}))
 config.progress_bar = False
 workdir = os.path.join(out, "run")
-train.train(config, workdir)
+polls = []
+def stop_when():
+  polls.append(None)
+  return "goldens: stopped" if len(polls) == {stop_chunks} + 1 else None
+try:
+  train.train(config, workdir, stop_when=stop_when if {stop_chunks} else None)
+except train.Stopped:
+  sys.exit(0)
 programs = {{}}
 def lowered(trainer, ts):
   programs["train_chunk"] = trainer.train_chunk.lower(ts)
@@ -72,16 +87,18 @@ def lowered(trainer, ts):
   phases = getattr(trainer, "reward_phases", getattr(trainer, "pbrl", None))
   if phases is not None and getattr(phases, "learns", True):
     programs["feedback"] = phases.feedback.lower(*phases.feedback_args(ts, 0))
-from mrn_jax import config as config_lib
-resolved = config_lib.resolved(config)
-if hasattr(train, "make_trainer"):
-  trainer = train.make_trainer(resolved)
-elif config_lib.algorithm(resolved).on_policy:
-  from mrn_jax.ppo.trainer import PPOTrainer
-  trainer = PPOTrainer(resolved)
-else:
-  trainer = train.Trainer(resolved)
-lowered(trainer, trainer.init_run_state())
+def build(resolved):
+  if hasattr(train, "make_trainer"):
+    return train.make_trainer(resolved)
+  from mrn_jax import config as config_lib
+  if config_lib.algorithm(resolved).on_policy:
+    from mrn_jax.ppo.trainer import PPOTrainer
+    return PPOTrainer(resolved)
+  return train.Trainer(resolved)
+if {lower}:
+  from mrn_jax import config as config_lib
+  trainer = build(config_lib.resolved(config))
+  lowered(trainer, trainer.init_run_state())
 for name, low in programs.items():
   with open(os.path.join(out, name + ".hlo"), "w") as f:
     f.write(low.as_text())
@@ -103,34 +120,37 @@ def _metrics(path: str) -> str:
   return out.getvalue()
 
 
-def record(out: str, cases: list[str]) -> None:
+def record(out: str, cases: list[str], stop_chunks: int = 0,
+           resume: bool = False) -> None:
   for name in cases:
     module, changes, devices = CASES[name]
     case_dir = os.path.abspath(os.path.join(out, name))
-    os.makedirs(case_dir, exist_ok=False)
+    os.makedirs(case_dir, exist_ok=resume)
     env = dict(os.environ)
     if devices > 1:
       env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
                           f" --xla_force_host_platform_device_count={devices}")
     print(f"{name}: {module}.py:probe {changes}", flush=True)
     code = _ONE.format(module=module, out=case_dir,
-                       changes=json.dumps(changes))
+                       changes=json.dumps(changes), stop_chunks=stop_chunks,
+                       lower=not (stop_chunks or resume))
     subprocess.run([sys.executable, "-c", code], env=env, check=True,
                    stdout=subprocess.DEVNULL)
+    if stop_chunks:
+      continue
     with open(os.path.join(case_dir, "metrics.txt"), "w") as f:
       f.write(_metrics(os.path.join(case_dir, "run", "metrics.csv")))
 
 
 def _differences(a: str, b: str) -> list[str]:
   out = []
-  names = sorted(n for n in os.listdir(a) if n.endswith((".hlo", ".txt")))
-  if names != sorted(n for n in os.listdir(b)
-                     if n.endswith((".hlo", ".txt"))):
+  programs = [sorted(n for n in os.listdir(d) if n.endswith(".hlo"))
+              for d in (a, b)]
+  if all(programs) and programs[0] != programs[1]:
     out.append("different programs")
+  names = ["metrics.txt"] + [n for n in programs[0] if n in programs[1]]
   for name in names:
     path = os.path.join(b, name)
-    if not os.path.exists(path):
-      continue
     with open(os.path.join(a, name)) as f, open(path) as g:
       if f.read() != g.read():
         out.append(name)
@@ -164,6 +184,10 @@ def main() -> None:
   rec = sub.add_parser("record")
   rec.add_argument("--out", required=True)
   rec.add_argument("--cases", default=",".join(CASES))
+  rec.add_argument("--stop_chunks", type=int, default=0,
+                   help="stop each run at this chunk boundary (0: run on)")
+  res = sub.add_parser("resume")
+  res.add_argument("--out", required=True)
   cmp_ = sub.add_parser("compare")
   cmp_.add_argument("a")
   cmp_.add_argument("b")
@@ -173,7 +197,9 @@ def main() -> None:
     unknown = [c for c in cases if c not in CASES]
     if unknown:
       parser.error(f"unknown case(s) {unknown}; valid: {', '.join(CASES)}")
-    record(args.out, cases)
+    record(args.out, cases, args.stop_chunks)
+  elif args.command == "resume":
+    record(args.out, sorted(os.listdir(args.out)), resume=True)
   else:
     sys.exit(compare(args.a, args.b))
 
