@@ -94,14 +94,14 @@ def _run(argv):
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
   from mrn_jax import config as config_lib, hosts
   config, workdir = _CONFIG.value, _WORKDIR.value
-  try:
+  if not (_DISTRIBUTED.value or _COORDINATOR.value):
+    code, message, final = _train(config, workdir)  # train() validates
+    _exit(code, message, config, final, workdir)
+    return
+  try:  # before connecting, so a bad config fails at once in every process
     config_lib.validate(config)
   except config_lib.ConfigError as e:
     _fail(e, 2)
-  if not (_DISTRIBUTED.value or _COORDINATOR.value):
-    code, message, final = _train(config, workdir)
-    _exit(code, message, config, final, workdir)
-    return
   try:
     process, num_processes = hosts.initialize(
         _COORDINATOR.value, _NUM_PROCESSES.value, _PROCESS_ID.value,
@@ -139,8 +139,11 @@ def _train(config, workdir, stop_when=None, catch_all=False):
   import jax
   from mrn_jax import checkpoint, config as config_lib, logger, render, train
   from mrn_jax.rl import networks
-  dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
-  dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
+  try:  # a bad dtype is reported by train() below, in one line
+    dtype = networks.resolve_matmul_dtype(config.sac.matmul_dtype)
+    dtype = "float32" if dtype is None else jax.numpy.dtype(dtype).name
+  except (KeyError, ValueError, TypeError):
+    dtype = repr(config.sac.matmul_dtype)
   try:  # a bad algo is reported by train() below, in one line
     on_policy = config_lib.algorithm(config).on_policy
   except (KeyError, AttributeError):
