@@ -49,32 +49,18 @@ def train(config, workdir: str, *, progress_bar=None,
           stop_when: Callable[[], str | None] | None = None) -> dict:
   """Runs a whole experiment and writes its run directory.
 
-  A relaunch on the same workdir resumes from the last readable checkpoint
-  and ends bit-identical to an uninterrupted run (every key is a function of
-  the seed and the step, or lives in the checkpointed state).
-
-  Args:
-    config: an experiment config (``experiments/configs/*.py``).
-    workdir: run directory (config.json, metrics.csv, tb/, checkpoints/).
-    progress_bar: overrides ``config.progress_bar``.
-    on_log: optional callback ``(step, metrics)`` after every log row.
-    stop_when: optional, polled at every chunk boundary; a reason (a
-      string) stops the run there with a checkpoint (:class:`Stopped`).
-
-  Returns:
-    The last logged metrics (with the final evaluation); with ``num_seeds``
-    > 1 their mean over seeds (each seed's rows are in metrics.csv).
+  Validates ``config`` (``experiments/configs/*.py``), checks the run
+  directory and the machine, builds the trainer of its family and runs it
+  with :func:`mrn_jax.runner.run`, whose arguments, return value and
+  exceptions these are. A relaunch on the same ``workdir`` resumes and ends
+  bit-identical to an uninterrupted run.
 
   Raises:
-    config.ConfigError, logger.RunDirError, checkpoint.CheckpointError: bad
-      input, before anything is compiled or written.
+    config.ConfigError, logger.RunDirError: bad input, before anything is
+      built.
     render.RenderError: no renderer for the run's videos or a person's
       pairs, before anything is compiled.
-    NonFiniteError: a NaN/Inf; the last good checkpoint is kept.
-    LabellingFailed: a person's pairs could not be rendered; a checkpoint
-      was written, the labels given are kept.
-    Stopped: ``stop_when`` gave a reason; a checkpoint was written.
-    Interrupted: SIGINT/SIGTERM, after writing a checkpoint.
+    Any exception of :func:`mrn_jax.runner.run`.
   """
   from mrn_jax import logger as logger_lib  # pylint: disable=g-import-not-at-top
 
