@@ -45,7 +45,7 @@ Rows:
   the meta step alone, less work than the official call: compare like with
   like in ``bilevel_full``.
 * ``bilevel_full``: the same official call against ours doing what it does:
-  ``mrn_jax.reward_hooks.bilevel_sac_step``, the trainer's own bilevel step
+  ``mrn_jax.offpolicy.reward_hooks.bilevel_sac_step``, the trainer's own bilevel step
   (``meta_update``, then one SAC critic step and ``finish_update`` on the
   new reward, bootstrap inside) less the trainer's replay sample;
   ``bilevel_full_bf16`` the same with bf16 matmuls. The buffer relabel that both

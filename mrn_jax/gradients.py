@@ -11,9 +11,10 @@ import optax
 
 
 def gradient_update(loss_fn: Callable, optimizer: optax.GradientTransformation,
-                    *, has_aux: bool = False) -> Callable:
+                    *, has_aux: bool = False,
+                    of_grads: Callable = lambda grads: grads) -> Callable:
   """``update(params, opt_state, *args) -> (value, params, opt_state,
-  grads)``: one step of ``optimizer`` on ``loss_fn(params, *args)``.
+  of_grads(grads))``: one step of ``optimizer`` on ``loss_fn(params, *args)``.
 
   Args:
     loss_fn: the loss, differentiated in its first argument; with
@@ -21,24 +22,19 @@ def gradient_update(loss_fn: Callable, optimizer: optax.GradientTransformation,
     optimizer: an optax transformation (its ``update`` gets the params, for
       weight decay and the like).
     has_aux: whether ``loss_fn`` returns auxiliary outputs.
+    of_grads: what of the gradients to return (e.g. ``optax.tree.norm``),
+      computed after the optimiser's update and before the new parameters;
+      by default the gradients themselves.
 
   Returns:
-    The update function. ``grads`` are returned for metrics such as their
-    norm; the step itself is :func:`apply_gradients`.
+    The update function.
   """
   value_and_grad = jax.value_and_grad(loss_fn, has_aux=has_aux)
 
   def update(params, opt_state, *args):
     value, grads = value_and_grad(params, *args)
-    params, opt_state = apply_gradients(optimizer, grads, opt_state, params)
-    return value, params, opt_state, grads
+    updates, opt_state = optimizer.update(grads, opt_state, params)
+    grad_info = of_grads(grads)
+    return value, optax.apply_updates(params, updates), opt_state, grad_info
 
   return update
-
-
-def apply_gradients(optimizer: optax.GradientTransformation, grads,
-                    opt_state, params):
-  """``optimizer``'s step of ``params`` along ``grads``: the new
-  ``(params, opt_state)``."""
-  updates, opt_state = optimizer.update(grads, opt_state, params)
-  return optax.apply_updates(params, updates), opt_state

@@ -168,7 +168,8 @@ def _feedback_watch(trainer, watchdog, step: int):
   labels (that takes as long as it takes), and none between sessions (those
   calls return at once: timed, their zeros would set the sessions'
   deadline to the floor ``watchdog_min_s``)."""
-  if trainer.reward_phases.waits_for_human or not trainer.reward_phases.session_due(step):
+  phases = trainer.reward_phases
+  if phases.waits_for_human or not phases.session_due(step):
     return contextlib.nullcontext()
   return watchdog.watch("feedback", step, f"feedback session at step {step}")
 
@@ -180,10 +181,11 @@ def _compile(trainer, ts, step: int, watchdog) -> None:
   keys = trainer.eval_keys(0)
   programs = [("train chunk", "train_chunk", trainer, (ts,)),
               ("evaluation", "evaluate", trainer, trainer.eval_args(ts, keys))]
-  if (trainer.reward_phases.learns and step < config.num_train_steps
-      and not trainer.reward_phases.waits_for_human):  # a person's: two programs
-    programs.append(("feedback session", "feedback", trainer.reward_phases,
-                     trainer.reward_phases.feedback_args(ts, 0)))
+  phases = trainer.reward_phases
+  if (phases.learns and step < config.num_train_steps
+      and not phases.waits_for_human):  # a person's: two programs
+    programs.append(("feedback session", "feedback", phases,
+                     phases.feedback_args(ts, 0)))
   names = ", ".join(p[0] for p in programs)
   _say(f"compiling {len(programs)} programs ({names})…", end="")
   start = time.perf_counter()
@@ -287,8 +289,9 @@ def run(trainer, workdir: str, *, progress_bar=None,
     complete = restored is not None and step == config.num_train_steps
     if not complete:  # a person's label server (if one labels),
       # first, so its URL is printed before the minutes of compiling
-      trainer.reward_phases.open(workdir, should_stop=lambda: stop.received is not None,
-                        before_session=lambda: log is not None and log.flush())
+      trainer.reward_phases.open(
+          workdir, should_stop=lambda: stop.received is not None,
+          before_session=lambda: log is not None and log.flush())
     if not complete:
       _compile(trainer, ts, step, watchdog)
     log = logger_lib.RunLogger(
@@ -327,8 +330,8 @@ def run(trainer, workdir: str, *, progress_bar=None,
             "labels given are in labels.jsonl; relaunch to resume") from None
       start = time.perf_counter()
       end = step + config.log_frequency
-      with watchdog.watch(_chunk_kind(config, step, trainer.reward_phases.learns), step,
-                          f"train chunk of steps {step}-{end}"):
+      kind = _chunk_kind(config, step, trainer.reward_phases.learns)
+      with watchdog.watch(kind, step, f"train chunk of steps {step}-{end}"):
         ts, metrics = trainer.train_chunk(ts)
         per_seed = chunks.host_metrics(metrics, trainer.num_seeds)
       elapsed = time.perf_counter() - start

@@ -19,9 +19,9 @@ from mrn_jax import config as config_lib
 from mrn_jax import chunks, envs, logger, train
 from mrn_jax.ppo import losses, networks
 from mrn_jax.ppo.config import validate_ppo
-from mrn_jax.ppo.rollout import REWARD_FNS
 from mrn_jax.ppo.trainer import PPOTrainer
-from mrn_jax.ppo.rollout import learned_reward
+from mrn_jax.ppo import prefppo
+from mrn_jax.ppo.rollout import learned_reward, true_reward
 
 # Module-scoped fixtures: keep this file on one xdist worker.
 pytestmark = pytest.mark.xdist_group("ppo")
@@ -171,17 +171,16 @@ def test_validate_ppo_names_the_field(field, value, match):
     validate_ppo(config, learns_reward=False)
 
 
-def test_clip_schedule_and_reward_table():
+def test_clip_schedule_and_step_rewards():
   config = ppo_configs.get_config("walker_walk")  # linear from 0.4
   owner = type("Owner", (), {"config": config})()
   clip = lambda step: float(PPOTrainer._clip(owner, jnp.int32(step)))
   assert clip(0) == pytest.approx(0.4)
   assert clip(config.num_train_steps // 4) == pytest.approx(0.3)
   assert clip(config.num_train_steps) == 0.0
-  assert REWARD_FNS["prefppo"] is learned_reward
-  config.algo = "sac"  # no on-policy reward for it: it must be passed in
-  with pytest.raises(ValueError, match="no reward for algo 'sac'"):
-    PPOTrainer(config)
+  # each family's reward phases choose the reward of every env step
+  assert prefppo.PrefPPOPhases.step_reward is learned_reward
+  assert prefppo.TrueReward.step_reward is true_reward
 
 
 # -- the trainer on the probe task -------------------------------------------

@@ -277,7 +277,7 @@ def test_a_task_renders_from_one_thread_then_another():
 
 
 def test_write_video_writes_the_runs_video_and_its_preview(tiny_run):
-  """``train.write_video`` (``video_frequency``): seed 0's episodes in
+  """``runner.write_video`` (``video_frequency``): seed 0's episodes in
   ``videos/step_<N>.mp4``, a preview to the logger, one env for the run."""
   workdir, trainer, saved = tiny_run
 

@@ -348,7 +348,7 @@ def test_feedback_deadline_counts_only_the_sessions():
       waits_for_human=False,
       session_due=lambda step: reward_phases.RewardPhases.session_due(
           schedule, step))
-  trainer = types.SimpleNamespace(pbrl=pbrl)
+  trainer = types.SimpleNamespace(reward_phases=pbrl)
   wd = wd_lib.Watchdog("/nonexistent", factor=20, min_s=600, exit=None)
   try:
     for step in range(0, 3000, 250):

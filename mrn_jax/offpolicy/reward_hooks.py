@@ -3,10 +3,12 @@
 Composes the reward learning phases (:mod:`mrn_jax.reward_phases`, shared with
 PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
 (``mrn_jax.pebble``), MRN's bilevel step (``mrn_jax.meta``) and SAC for
-:class:`mrn_jax.offpolicy.trainer.Trainer`. What each algorithm adds to PEBBLE is its
-row of ``mrn_jax.config.ALGORITHMS``: SURF's sessions (60-step segments,
-unlabelled pairs, pseudo-labels, cropping), RUNE's bonus on the reward the
-SAC update sees, MRN's bilevel step. Schedule (the official scripts'):
+:class:`mrn_jax.offpolicy.trainer.Trainer`. What each algorithm adds to
+PEBBLE is a flag of its row of ``mrn_jax.config.ALGORITHMS``, which the
+trainer passes in: SURF's sessions (60-step segments, unlabelled pairs,
+pseudo-labels, cropping), RUNE's bonus on the reward the SAC update sees,
+MRN's bilevel step. :class:`TrueReward` stands in for a row that learns no
+reward. Schedule (the official scripts'):
 
 * steps < ``num_seed_steps``: random actions; updates once more than
   ``num_seed_steps`` transitions are stored;
@@ -97,8 +99,8 @@ def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
 
 
 class PbRLPhases(RewardPhases):
-  """PbRL phases over a :class:`mrn_jax.offpolicy.trainer.Trainer` (SAC), for the
-  config's row of ``mrn_jax.config.ALGORITHMS``: the reward SAC's updates
+  """PbRL phases over a :class:`mrn_jax.offpolicy.trainer.Trainer` (SAC),
+  for the config's row of ``mrn_jax.config.ALGORITHMS``: the reward SAC's updates
   see, the update branches, MRN's bilevel step, and what a feedback session
   does to SAC (:meth:`after_session`); the reward learning itself is
   :class:`mrn_jax.reward_phases.RewardPhases`.
@@ -213,8 +215,8 @@ class PbRLPhases(RewardPhases):
 
   def _sac_updates(self, ts, key, unsup):
     """The trainer's ``updates_per_step`` SAC updates on the buffer's learned
-    reward, or in the unsupervised phase (``unsup``, traced) on PEBBLE's normalised
-    k-NN state-entropy reward.
+    reward, or in the unsupervised phase (``unsup``, traced) on PEBBLE's
+    normalised k-NN state-entropy reward.
 
     One branch for both phases, with a ``lax.cond`` around the reward
     alone: two switch branches that each ran a SAC update compiled it

@@ -151,7 +151,8 @@ class Trainer(RunSetup):
     truncation = env_state.info["truncation"]
     terminal = env_state.done * (1.0 - truncation)
     true_reward = env_state.reward
-    stored_reward = self.reward_phases.reward_for_insert(ts, obs, action, true_reward)
+    stored_reward = self.reward_phases.reward_for_insert(ts, obs, action,
+                                                         true_reward)
     transitions = (obs, action, env_state.info["terminal_obs"], true_reward,
                    stored_reward, terminal, truncation)
     # Episode bookkeeping for logging and the teacher's margin.

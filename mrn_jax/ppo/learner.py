@@ -161,10 +161,10 @@ class PPO:
 
     def step(carry, minibatch):
       params, opt_state = carry
-      (_, metrics), params, opt_state, grads = gradients.gradient_update(
-          self.loss, self.optimizer, has_aux=True)(params, opt_state,
-                                                   minibatch, clip)
-      metrics["training/grad_norm"] = optax.tree.norm(grads)
+      (_, metrics), params, opt_state, grad_norm = gradients.gradient_update(
+          self.loss, self.optimizer, has_aux=True, of_grads=optax.tree.norm)(
+              params, opt_state, minibatch, clip)
+      metrics["training/grad_norm"] = grad_norm
       return (params, opt_state), metrics
 
     def epoch(carry, epoch_key):

@@ -3,7 +3,7 @@ bookkeeping of the training envs."""
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 
@@ -48,10 +48,3 @@ def learned_reward(ts, obs, action, next_state):
   del next_state
   return reward.mean_reward(ts.pbrl.reward.params, obs, action)
 
-
-# The one place the learned-from reward is chosen: algo ->
-# reward_fn(ts, obs, action, next_state) -> (num_envs,) rewards, with ``ts``
-# the PPOState before the step (PrefPPO reads its reward model in ts.pbrl),
-# ``obs`` raw, ``action`` the clipped action the env executed.
-REWARD_FNS: dict[str, Callable] = {"ppo": true_reward,
-                                   "prefppo": learned_reward}

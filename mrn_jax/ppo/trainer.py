@@ -113,7 +113,8 @@ class PPOTrainer(RunSetup):
       self.reward_phases = prefppo.PrefPPOPhases(
           self.shape, reset_value_head=self.learner.reset_value_head,
           surf=row.surf)
-      self._init_pbrl = jax.jit(self.reward_phases.init)  # one compile, not op by op
+      # one compile, not op by op
+      self._init_pbrl = jax.jit(self.reward_phases.init)
     else:
       self.reward_phases = prefppo.TrueReward(self.shape)
       self._init_pbrl = self.reward_phases.init
@@ -159,7 +160,8 @@ class PPOTrainer(RunSetup):
     episode_return, recent, num_episodes = record_episodes(
         ts.episode_return, ts.recent_returns, ts.num_episodes,
         env_state.reward, env_state.done)  # true reward, for logging
-    pbrl = self.reward_phases.record_step(  # queries are drawn from these episodes
+    # queries are drawn from these episodes
+    pbrl = self.reward_phases.record_step(
         ts.pbrl, obs, env_action, env_state.reward, env_state.done,
         ts.env_state)
     ts = ts.replace(env_state=env_state, episode_return=episode_return,
