@@ -105,11 +105,18 @@ OFFICIAL_FILES = tuple(SCRIPTS.values()) + (
 TASKS = {
     "walker_walk": dict(env="walker_walk", lr=5e-4, reward_update=50,
                         num_meta_steps=1000, episode=1000),
-    "button_press": dict(env="metaworld_button-press-v2", lr=3e-4,
-                         reward_update=10, num_meta_steps=5000, episode=500),
+    **{name.replace("-", "_"): dict(
+        env=f"metaworld_{name}-v2", lr=3e-4, reward_update=reward_update,
+        num_meta_steps=n, episode=500)
+       for name, reward_update, n in (
+           ("button-press", 10, 5000), ("window-open", 10, 5000),
+           ("door-open", 10, 5000), ("drawer-open", 10, 5000),
+           ("sweep-into", 10, 10_000), ("hammer", 20, 5000))},
 }
-ALIASES = {"button-press": "button_press", "button-press-v2": "button_press",
-           "button-press-v3": "button_press"}
+ALIASES = {f"{name}{v}": name.replace("-", "_")
+           for name in ("button-press", "window-open", "door-open",
+                        "drawer-open", "sweep-into", "hammer")
+           for v in ("", "-v2", "-v3")}
 
 PROTOCOL = dict(steps=100_000, num_seed_steps=1000, num_unsup_steps=9000,
                 num_interact=5000, reward_batch=10, max_feedback=100,
@@ -121,12 +128,14 @@ SMOKE = dict(steps=4000, num_seed_steps=1000, num_unsup_steps=1000,
              num_meta_steps=500)
 
 
-def protocol(smoke=False, steps=None):
+def protocol(smoke=False, steps=None, num_seed_steps=None):
   p = dict(PROTOCOL)
   if smoke:
     p.update(SMOKE)
   if steps:
     p["steps"] = steps
+  if num_seed_steps is not None:
+    p["num_seed_steps"] = num_seed_steps
   return p
 
 
@@ -336,7 +345,7 @@ def cmd_run(args, parser):
   official_dir = check_official_dir(parser, args.official_dir)
   py = venv_python(args.venv) if not args.dry_run else os.path.join(
       args.venv, "bin", "python")
-  proto = protocol(args.smoke, args.steps)
+  proto = protocol(args.smoke, args.steps, args.num_seed_steps)
   tasks = [ALIASES.get(t, t) for t in args.tasks.split(",")]
   for t in tasks:
     if t not in TASKS:
@@ -422,6 +431,9 @@ def main(argv=None):
                  help="env steps per run (default 100000; 4000 with --smoke)")
   r.add_argument("--smoke", action="store_true",
                  help="the scaled-down schedule (see the module docstring)")
+  r.add_argument("--num_seed_steps", type=int, default=None,
+                 help="random-action steps before the first update (default "
+                 "1000; 5000 is sac.py:<Meta-world task>_cpu's)")
   r.add_argument("--sac_unsup_steps", type=int, default=None,
                  help="SAC's unsupervised steps (default 0: plain SAC)")
   r.add_argument("--threads", type=int, default=1,
