@@ -171,6 +171,12 @@ def compare(a: str, b: str) -> int:
       print(f"{name}: missing in {b}")
       bad += 1
       continue
+    missing = [d for d in (a, b)
+               if not os.path.exists(os.path.join(d, name, "leaves.npz"))]
+    if missing:
+      print(f"{name}: not recorded (yet) in {', '.join(missing)}")
+      bad += 1
+      continue
     diffs = _differences(os.path.join(a, name), os.path.join(b, name))
     print(f"{name}: " + ("identical" if not diffs else
                          "DIFFERS: " + ", ".join(diffs[:8])))
