@@ -32,7 +32,8 @@ class RunShape:
     config: the experiment config.
     obs_size, action_size: the task's sizes.
     episode_length: the task's episode length.
-    seeds: the seeds trained side by side in one program.
+    seeds: the seeds trained side by side in one program, ``config.seed``
+      upwards.
     placement: the seed (or env) axis over the local devices.
   """
 
@@ -40,7 +41,7 @@ class RunShape:
   obs_size: int
   action_size: int
   episode_length: int
-  seeds: tuple[int, ...]
+  seeds: list[int]
   placement: devices_lib.Placement
 
   @property
@@ -58,41 +59,41 @@ class RunSetup:
   and ``reward_phases`` (:mod:`mrn_jax.reward_phases`).
 
   Attributes:
-    config: the experiment config.
-    episode_length: the task's episode length (after ``env_overrides``).
-    num_seeds: seeds trained side by side in one program (``num_seeds``).
-    seeds: their seeds, ``config.seed`` upwards.
+    shape: the run's :class:`RunShape`; its fields (``config``,
+      ``obs_size``, ``action_size``, ``episode_length``, ``seeds``,
+      ``placement``) and ``num_seeds`` read as the setup's own.
     env: the ``num_envs`` training envs (auto-reset; seeds share its
       decision, so its cond stays a cond under the seed vmap: a select would
       run cheetah_run's 200-step reset on every step).
     eval_env: the ``num_eval_episodes`` evaluation envs (no auto-reset).
-    obs_size, action_size: the task's sizes.
-    placement: the seed axis (or with one seed the env axis) over the local
-      devices.
-    shape: all of that as a :class:`RunShape`.
   """
 
   def __init__(self, config):
-    self.config = config
     overrides = dict(config.env_overrides)
-    self.episode_length = int(
-        envs.task_config(config.task, **overrides).episode_length)
-    self.num_seeds = int(config.get("num_seeds", 1))
-    self.seeds = [config.seed + i for i in range(self.num_seeds)]
+    num_seeds = int(config.get("num_seeds", 1))
     self.env = envs.make(
         config.task, num_envs=config.num_envs,
-        reset_shared_axes=(seeds_lib.SEED_AXIS,) if self.num_seeds > 1 else (),
+        reset_shared_axes=(seeds_lib.SEED_AXIS,) if num_seeds > 1 else (),
         **overrides)
     self.eval_env = envs.make(config.task, num_envs=config.num_eval_episodes,
                               auto_reset=False, **overrides)
-    self.obs_size = int(np.prod(self.env.observation_size))
-    self.action_size = int(self.env.action_size)
-    self.placement = devices_lib.Placement(
-        self.num_seeds, config.num_envs,
-        devices_lib.local_devices(config.get("num_devices", 0)))
-    self.shape = RunShape(config, self.obs_size, self.action_size,
-                          self.episode_length, tuple(self.seeds),
-                          self.placement)
+    self.shape = RunShape(
+        config=config, obs_size=int(np.prod(self.env.observation_size)),
+        action_size=int(self.env.action_size),
+        episode_length=int(
+            envs.task_config(config.task, **overrides).episode_length),
+        seeds=[config.seed + i for i in range(num_seeds)],
+        placement=devices_lib.Placement(
+            num_seeds, config.num_envs,
+            devices_lib.local_devices(config.get("num_devices", 0))))
+
+  config = property(lambda self: self.shape.config)
+  obs_size = property(lambda self: self.shape.obs_size)
+  action_size = property(lambda self: self.shape.action_size)
+  episode_length = property(lambda self: self.shape.episode_length)
+  seeds = property(lambda self: self.shape.seeds)
+  num_seeds = property(lambda self: self.shape.num_seeds)
+  placement = property(lambda self: self.shape.placement)
 
   def install_programs(self, chunk: Callable, evaluate: Callable) -> None:
     """Sets :attr:`train_chunk` (``chunk(ts) -> (ts, metrics)``, jitted over
