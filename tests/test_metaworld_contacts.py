@@ -321,6 +321,24 @@ def test_the_nail_stops_where_its_head_meets_the_block():
   assert data.qpos[qadr] < 0.103, data.qpos[qadr]
 
 
+def test_the_sash_stops_where_its_stile_meets_the_post():
+  """Pushed hard to the right, the sash goes no further than its travel
+  (0.2): its right stile meets the frame's right post at 0.201, as in the
+  original (500 N: 0.2011 natively). The slide's soft limit alone gave way
+  to 0.216, and under the hand's weld a learned policy's push took it to
+  0.29, where the reward's success band (q >= 0.19) is 9 cm wide instead
+  of 1."""
+  model = _model("window-open")
+  data = mujoco.MjData(model)
+  joint = model.joint("window_slide")
+  qadr, dadr = model.jnt_qposadr[joint.id], model.jnt_dofadr[joint.id]
+  data.qpos[qadr] = 0.19
+  for _ in range(400):
+    data.qfrc_applied[dadr] = 500.0
+    mujoco.mj_step(model, data)
+  assert 0.2 < data.qpos[qadr] < 0.2025, data.qpos[qadr]
+
+
 # The original's gripper and contact surfaces, recorded from native
 # Meta-world by ``benchmarks/metaworld_reference/native.py gripper``.
 _NATIVE = os.path.join(os.path.dirname(__file__), "data", "metaworld_native",

@@ -357,6 +357,23 @@ def print_reach(rows):
 
 
 # ----- (c) transfer of a learned policy -------------------------------------
+def transfer_row(task, weights, vectors, venv):
+  """One exported actor (``policy_export.save_actor``) on both sides."""
+  with tempfile.TemporaryDirectory() as tmp:
+    np.save(os.path.join(tmp, "v.npy"), vectors)
+    run_native(venv, "transfer", task, weights, os.path.join(tmp, "native.npz"),
+               "--vectors", os.path.join(tmp, "v.npy"))
+    native = np.load(os.path.join(tmp, "native.npz"))
+    returns, success = our_closed_loop(task, vectors,
+                                       policy_export.numpy_policy(weights),
+                                       False)
+  return {"task": task, "resets": len(vectors),
+          "our_success": float(success.mean()),
+          "native_success": float(native["success"].mean()),
+          "our_return": float(np.mean(returns)),
+          "native_return": float(np.mean(native["returns"]))}
+
+
 def transfer_table(task, workdirs, venv, resets, seed, seed_index=0,
                    step=None):
   vectors = matched_vectors(task, resets, seed)
@@ -365,20 +382,18 @@ def transfer_table(task, workdirs, venv, resets, seed, seed_index=0,
     with tempfile.TemporaryDirectory() as tmp:
       weights = os.path.join(tmp, "policy.npz")
       step = policy_export.save_actor(workdir, weights, seed_index, step)
-      np.save(os.path.join(tmp, "v.npy"), vectors)
-      run_native(venv, "transfer", task, weights,
-                 os.path.join(tmp, "native.npz"), "--vectors",
-                 os.path.join(tmp, "v.npy"))
-      native = np.load(os.path.join(tmp, "native.npz"))
-      act = policy_export.numpy_policy(weights)
-      returns, success = our_closed_loop(task, vectors, act, False)
-    rows.append({"task": task, "workdir": workdir, "seed_index": seed_index,
-                 "step": step, "resets": resets,
-                 "our_success": float(success.mean()),
-                 "native_success": float(native["success"].mean()),
-                 "our_return": float(np.mean(returns)),
-                 "native_return": float(np.mean(native["returns"]))})
+      row = transfer_row(task, weights, vectors, venv)
+    rows.append({"workdir": workdir, "seed_index": seed_index, "step": step,
+                 **row})
   return rows
+
+
+def weights_table(task, paths, venv, resets, seed):
+  """Exported actors (``policy_export.py``): a policy checked on a model
+  changed since it was trained, whose checkpoints no longer restore."""
+  vectors = matched_vectors(task, resets, seed)
+  return [{"workdir": path, "seed_index": 0, "step": -1,
+           **transfer_row(task, path, vectors, venv)} for path in paths]
 
 
 def print_transfer(rows):
@@ -422,30 +437,38 @@ def our_variants():
   return OUR_VARIANTS[hand]
 
 
-def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
-  """Success of one policy on each variant of each side, and the share of
-  resets whose outcome (success or not) equals the unchanged native task's."""
-  vectors = matched_vectors(task, resets, seed)
+def sensitivity_rows(task, weights, vectors, venv):
+  """Success of an exported actor on each variant of each side, and the
+  share of resets whose outcome (success or not) equals the unchanged
+  native task's."""
   outcomes = {}
   with tempfile.TemporaryDirectory() as tmp:
-    weights = os.path.join(tmp, "policy.npz")
-    step = policy_export.save_actor(workdir, weights, seed_index, step)
     np.save(os.path.join(tmp, "v.npy"), vectors)
     for name, flags in NATIVE_VARIANTS:
       out = os.path.join(tmp, "native.npz")
       run_native(venv, "transfer", task, weights, out, "--vectors",
                  os.path.join(tmp, "v.npy"), *flags)
       outcomes[name] = np.load(out)["success"] > 0
-    act = policy_export.numpy_policy(weights)
-    for name, overrides in our_variants():
-      _, success = our_closed_loop(task, vectors, act, False,
-                                   overrides=overrides)
-      outcomes[name] = success > 0
+  act = policy_export.numpy_policy(weights)
+  for name, overrides in our_variants():
+    _, success = our_closed_loop(task, vectors, act, False,
+                                 overrides=overrides)
+    outcomes[name] = success > 0
   base = outcomes["native"]
-  return [{"task": task, "workdir": workdir, "seed_index": seed_index,
-           "step": step, "variant": name, "success": float(o.mean()),
+  return [{"task": task, "variant": name, "success": float(o.mean()),
            "same_as_native": float((o == base).mean())}
           for name, o in outcomes.items()]
+
+
+def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
+  """:func:`sensitivity_rows` of one seed of a run."""
+  vectors = matched_vectors(task, resets, seed)
+  with tempfile.TemporaryDirectory() as tmp:
+    weights = os.path.join(tmp, "policy.npz")
+    step = policy_export.save_actor(workdir, weights, seed_index, step)
+    rows = sensitivity_rows(task, weights, vectors, venv)
+  return [{"workdir": workdir, "seed_index": seed_index, "step": step, **r}
+          for r in rows]
 
 
 def print_sensitivity(rows):
@@ -467,6 +490,9 @@ def main(argv=None):
   parser.add_argument("--workdir", nargs="+", default=[],
                       help="transfer: run directories (vmapped seeds: "
                       "--seed_index picks one)")
+  parser.add_argument("--weights", nargs="+", default=[],
+                      help="transfer, sensitivity: actors exported by "
+                      "policy_export.py (instead of --workdir)")
   parser.add_argument("--seed_index", type=int, default=None,
                       help="transfer: one seed of a vmapped run (default: all)")
   parser.add_argument("--step", type=int, default=None,
@@ -509,6 +535,18 @@ def main(argv=None):
   elif args.command == "reach":
     rows = reach_table(args.venv)
     print_reach(rows)
+  elif args.weights:
+    if args.task not in TASKS:
+      parser.error(f"{args.command} needs --task (one of the six)")
+    if args.command == "transfer":
+      rows = weights_table(args.task, args.weights, args.venv, args.resets,
+                           args.seed)
+    else:
+      vectors = matched_vectors(args.task, args.resets, args.seed)
+      rows = [{"workdir": path, "seed_index": 0, "step": -1, **r}
+              for path in args.weights
+              for r in sensitivity_rows(args.task, path, vectors, args.venv)]
+    (print_transfer if args.command == "transfer" else print_sensitivity)(rows)
   else:
     if args.task not in TASKS or not args.workdir:
       parser.error(f"{args.command} needs --task (one of the six) and "

@@ -74,3 +74,22 @@ def numpy_policy(path: str):
     return np.tanh(x[..., :action_size])
 
   return act
+
+
+def main(argv=None):
+  import argparse  # pylint: disable=import-outside-toplevel
+  parser = argparse.ArgumentParser(
+      description="Export a run's deterministic actor for compare.py "
+      "transfer --weights.")
+  parser.add_argument("workdir")
+  parser.add_argument("out", help="the .npz to write")
+  parser.add_argument("--seed_index", type=int, default=0)
+  parser.add_argument("--step", type=int, default=None,
+                      help="the checkpoint (default: the latest)")
+  args = parser.parse_args(argv)
+  step = save_actor(args.workdir, args.out, args.seed_index, args.step)
+  print(f"{args.out}: step {step}, seed index {args.seed_index}")
+
+
+if __name__ == "__main__":
+  main()

@@ -8,18 +8,18 @@ primitives, the original's sizes):
 
 * the handle: vertical bar capsule (-0.014, -0.095, 0), r 0.008, half 0.045,
   and the two arms along y at z = +-0.045 (r 0.008, half 0.035);
-* ``window_sash_stile``: the sash's right stile box (-0.014, -0.013, 0),
-  half (0.014, 0.012, 0.15), and ``window_post_r``: the frame's right post
-  (0.216, 0, 0), half (0.015, 0.03, 0.181). In the original these two touch at
-  q = 0.201, 1 mm past the slide's limit (0.2), so the limit is the stop and
-  the pair is not modelled; the stile lies inside the sash pane's box and is
-  drawn only (``scene.DRAWN_ONLY_GROUP``);
-* ``window_sash_panel`` and ``window_fixed_panel``: one box per pane
-  (envelopes of the original's stiles, rails and glass) so the hand cannot
-  pass through the window.
+* the sash (``windowb_a``) and the fixed pane (``windowb_b``) as in the
+  original: two stiles, two rails, the glass 6 mm behind their front face and
+  a glazing bar across the middle (boxes of the original's sizes). The two
+  handle-mount bosses (cylinders 6 mm deep, behind the handle's arms) are
+  left out: MJX has no cylinder-box collision;
+* the frame: two posts and two rails. The sash stops where its right stile
+  meets ``window_post_r`` (q = 0.201, 1 mm past the slide's limit), a stiff
+  object contact. The limit alone (MuJoCo's default solref 0.02) gives way
+  under the hand's weld: a full +x push held the sash at q = 0.267, where
+  the original stops at 0.203.
 
-Every hand collider meets the handle, both panes, the posts and the rails,
-from every side.
+Every hand collider meets every one of these, from every side.
 
 Quirk not reproduced: the original reads ``window_handle_pos_init`` from the
 site before ``mj_forward``, i.e. from the previous placement; with a frozen
@@ -57,26 +57,53 @@ _WORLDBODY = """
     <geom name="window_handle_bottom" type="capsule" pos="-0.014 -0.06 -0.045"
           euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
     <geom name="window_sash_stile" type="box" pos="-0.014 -0.013 0"
-          size="0.014 0.012 0.15" group="2" rgba="0.6 0.1 0.1 1" mass="0"/>
-    <geom name="window_sash_panel" type="box" pos="-0.1 -0.013 0"
-          size="0.1 0.012 0.15" rgba="0.7 0.8 0.9 0.4" mass="0"/>
+          size="0.014 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
+    <geom name="window_sash_stile_l" type="box" pos="-0.19 -0.013 0"
+          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
+    <geom name="window_sash_rail_top" type="box" pos="-0.104 -0.013 0.14"
+          size="0.076 0.012 0.01" rgba="0.6 0.1 0.1 1" mass="0"/>
+    <geom name="window_sash_rail_bottom" type="box" pos="-0.104 -0.013 -0.14"
+          size="0.076 0.012 0.01" rgba="0.6 0.1 0.1 1" mass="0"/>
+    <geom name="window_sash_glass" type="box" pos="-0.104 -0.018 0"
+          size="0.076 0.001 0.13" rgba="0.7 0.8 0.9 0.4" mass="0"/>
+    <geom name="window_sash_bar" type="box" pos="-0.104 -0.022 0"
+          size="0.076 0.003 0.005" rgba="0.6 0.1 0.1 1" mass="0"/>
     <site name="handleOpenStart" pos="-0.04 -0.095 0" size="0.005"
           rgba="1 0 0 1"/>
     <site name="handleCloseStart" pos="0.01 -0.095 0" size="0.005"
           rgba="0 1 0 1"/>
   </body>
   <body name="windowb_b" pos="0.1 0.013 0">
-    <geom name="window_fixed_panel" type="box" size="0.1 0.012 0.15"
-          rgba="0.7 0.8 0.9 0.4"/>
+    <geom name="window_fixed_stile_l" type="box" pos="-0.09 0 0"
+          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1"/>
+    <geom name="window_fixed_stile_r" type="box" pos="0.09 0 0"
+          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1"/>
+    <geom name="window_fixed_rail_top" type="box" pos="0 0 0.14"
+          size="0.08 0.012 0.01" rgba="0.6 0.1 0.1 1"/>
+    <geom name="window_fixed_rail_bottom" type="box" pos="0 0 -0.14"
+          size="0.08 0.012 0.01" rgba="0.6 0.1 0.1 1"/>
+    <geom name="window_fixed_glass" type="box" pos="0 -0.005 0"
+          size="0.08 0.001 0.13" rgba="0.7 0.8 0.9 0.4"/>
+    <geom name="window_fixed_bar" type="box" pos="0 -0.009 0"
+          size="0.08 0.003 0.005" rgba="0.6 0.1 0.1 1"/>
   </body>
 </body>
 """
 
 _HANDLE_GEOMS = ("window_handle", "window_handle_top", "window_handle_bottom")
-_PAIRS = (scene.all_hand_pairs(_HANDLE_GEOMS + (
-    "window_sash_panel", "window_fixed_panel", "window_post_l",
-    "window_post_r", "window_rail_top", "window_rail_bottom")) +
-          scene.PAD_TABLE_PAIRS)
+_SASH_GEOMS = ("window_sash_stile", "window_sash_stile_l",
+               "window_sash_rail_top", "window_sash_rail_bottom",
+               "window_sash_glass", "window_sash_bar")
+_FIXED_PANE_GEOMS = ("window_fixed_stile_l", "window_fixed_stile_r",
+                     "window_fixed_rail_top", "window_fixed_rail_bottom",
+                     "window_fixed_glass", "window_fixed_bar")
+_FRAME_GEOMS = ("window_post_l", "window_post_r", "window_rail_top",
+                "window_rail_bottom")
+# The sash's stop: its right stile meets the frame's right post at q = 0.201.
+_SASH_STOP = (("window_sash_stile", "window_post_r", scene.OBJECT_CONTACT),)
+_PAIRS = (scene.all_hand_pairs(_HANDLE_GEOMS + _SASH_GEOMS +
+                               _FIXED_PANE_GEOMS + _FRAME_GEOMS) +
+          _SASH_STOP + scene.PAD_TABLE_PAIRS)
 
 
 class WindowOpen(base.SawyerEnv):
