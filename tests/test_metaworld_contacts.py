@@ -380,6 +380,35 @@ def test_the_fingers_are_the_originals_colliders():
                                native[claw]["centre"], atol=5e-4)
 
 
+def test_the_gripper_base_is_the_originals_hull():
+  """The base's collider is the hull of the original's mesh, reduced: each
+  of its vertices is one of the hull's, every hull vertex within 2.5 mm of
+  it, placed in the hand as the original's. A bounding box (what it was)
+  has vertical sides where the hull's taper and its bottom edges are
+  chamfered: pushing the window's handle with the base's side, the native
+  hand rode up the slope where ours slid down past the handle."""
+  from scipy.spatial import ConvexHull  # pylint: disable=import-outside-toplevel
+  native = np.asarray(_native()["hand_base_hull"])
+  model = _model("window-open")
+  data = mujoco.MjData(model)
+  mujoco.mj_forward(model, data)
+  g = model.geom(scene.HAND_BASE_GEOM).id
+  assert model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
+  mesh = model.geom_dataid[g]
+  start = model.mesh_vertadr[mesh]
+  verts = model.mesh_vert[start:start + model.mesh_vertnum[mesh]]
+  hand = model.body("hand").id
+  world = verts @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+  ours = (world - data.xpos[hand]) @ data.xmat[hand].reshape(3, 3)
+  # Each of ours is a native hull vertex (to the recording's 0.1 mm).
+  gaps = np.linalg.norm(ours[:, None] - native[None], axis=-1).min(1)
+  assert gaps.max() < 2e-4, gaps.max()
+  # No native hull vertex lies more than 2.5 mm outside ours.
+  planes = ConvexHull(ours).equations
+  outside = (native @ planes[:, :3].T + planes[:, 3]).max(1)
+  assert outside.max() < 0.0025, outside.max()
+
+
 def _mixed(a, b):
   """MuJoCo's mix of two geoms' surfaces (equal priority and solmix)."""
   slide, torsion, roll = np.maximum(a["friction"], b["friction"])

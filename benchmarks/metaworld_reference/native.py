@@ -296,6 +296,20 @@ def _surface(model, g):
           "margin": float(model.geom_margin[g])}
 
 
+def _hull_in_hand_frame(model, data, g):
+  """The vertices of mesh geom ``g``'s convex hull (what MuJoCo collides),
+  in the ``hand`` body's frame, to 0.1 mm."""
+  from scipy.spatial import ConvexHull  # pylint: disable=import-outside-toplevel
+  mesh = model.geom_dataid[g]
+  start = model.mesh_vertadr[mesh]
+  local = model.mesh_vert[start:start + model.mesh_vertnum[mesh]]
+  world = local @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+  hand = model.body("hand").id
+  in_hand = (world - data.xpos[hand]) @ data.xmat[hand].reshape(3, 3)
+  hull = in_hand[ConvexHull(in_hand).vertices]
+  return [[round(float(x), 4) for x in v] for v in hull]
+
+
 def gripper(out):
   import json  # pylint: disable=import-outside-toplevel
   record = {"fingers": {}, "tasks": {}}
@@ -319,6 +333,7 @@ def gripper(out):
             **_surface(model, g)}
       elif body == "right_hand":
         surfaces["hand_base"] = _surface(model, g)
+        record["hand_base_hull"] = _hull_in_hand_frame(model, data, g)
       elif body in ("tablelink", "RetainingWall", "world"):
         surfaces.setdefault("table", _surface(model, g))
       elif not body.startswith("right_"):

@@ -206,6 +206,54 @@ ARM_REACH_CENTER = (0.0, -0.0186, 0.5300)
 ARM_REACH_RADIUS = 0.9688
 ARM_REACH_TIMECONST = 0.018
 
+# The gripper base's collider: the convex hull of the original's mesh
+# (``eGripperBase``, 6693 vertices; MuJoCo collides a mesh by its hull, 883
+# vertices here) reduced to 37 of its vertices, every vertex of the full
+# hull within 2.4 mm of it (``native.py gripper`` records the full hull, and
+# the tests check this). Hand-local coordinates (m). Its bottom edges are
+# chamfered and its sides taper, so a handle pushed by the base's side lifts
+# the hand as it rides up the slope, where a bounding box's vertical face
+# let the hand slide down past it.
+GRIPPER_BASE_HULL = (
+    (-0.0918, -0.0484, -0.0002),
+    (-0.0488, -0.0315, 0.0194),
+    (-0.0680, -0.0514, -0.0196),
+    (-0.0815, -0.0528, -0.0043),
+    (-0.0680, -0.0514, 0.0138),
+    (-0.0478, -0.0304, -0.0283),
+    (-0.0467, -0.0495, -0.0050),
+    (-0.0402, -0.0447, 0.0090),
+    (-0.0403, -0.0439, -0.0150),
+    (-0.0494, -0.0449, 0.0190),
+    (-0.0618, -0.0461, 0.0238),
+    (-0.0749, -0.0481, 0.0216),
+    (-0.0854, -0.0493, 0.0137),
+    (-0.0898, -0.0490, -0.0129),
+    (-0.0836, -0.0484, -0.0222),
+    (-0.0718, -0.0472, -0.0289),
+    (-0.0585, -0.0458, -0.0290),
+    (-0.0893, 0.0064, -0.0407),
+    (-0.0487, 0.0303, -0.0289),
+    (-0.0653, 0.0510, 0.0141),
+    (-0.0810, 0.0527, 0.0012),
+    (-0.0680, 0.0513, -0.0196),
+    (-0.0804, 0.0491, 0.0176),
+    (-0.0459, 0.0445, 0.0160),
+    (-0.0642, 0.0463, 0.0240),
+    (-0.0909, 0.0491, 0.0037),
+    (-0.0884, 0.0495, -0.0147),
+    (-0.0796, 0.0486, -0.0248),
+    (-0.0651, 0.0471, -0.0293),
+    (-0.0522, 0.0451, -0.0265),
+    (-0.0408, 0.0451, -0.0148),
+    (-0.0468, 0.0495, -0.0018),
+    (-0.0398, 0.0434, 0.0091),
+    (-0.0900, 0.0364, 0.0226),
+    (-0.0900, -0.0365, 0.0226),
+    (-0.0890, -0.0150, -0.0394),
+    (-0.0891, 0.0226, -0.0357),
+)
+
 # Mass of the hand body and of the four finger parts (claws, pads).
 HAND_BODY_MASS = 0.05
 FINGER_PART_MASS = 0.0162
@@ -336,6 +384,9 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
     <joint limited="true"/>
     {task.defaults}
   </default>
+  <asset>
+    <mesh name="gripper_base_hull" vertex="{_hull_vertices()}"/>
+  </asset>
   <worldbody>
     <light directional="true" pos="0 -1 2" dir="0 1 -2"/>
     <geom name="{TABLE_GEOM}" type="plane" pos="0 0.6 0" size="0.7 0.4 0.02"
@@ -362,6 +413,10 @@ def compose_xml(task: TaskModel, *, hand_axis_mass=(0.2, 0.2, 2.3),
   </actuator>
 </mujoco>
 """
+
+
+def _hull_vertices() -> str:
+  return " ".join(_vec(v) for v in GRIPPER_BASE_HULL)
 
 
 def _arm_xml() -> str:
@@ -399,8 +454,8 @@ def _gripper_xml(pad_mass: float = FINGER_PART_MASS) -> str:
   Each finger is a claw of ``FINGER_PART_MASS`` and a pad of ``pad_mass``
   (the original's pads weigh nothing).
   """
-  return f"""      <geom name="{HAND_BASE_GEOM}" type="box" pos="-0.066 0 -0.007"
-            size="0.027 0.053 0.033" friction="2 0.1 0.002" mass="0"
+  return f"""      <geom name="{HAND_BASE_GEOM}" type="mesh" mesh="gripper_base_hull"
+            friction="2 0.1 0.002" mass="0"
             rgba="0.2 0.2 0.2 1"/>
       <site name="endEffector" pos="0.04 0 0" size="0.01" rgba="1 1 1 0"/>
       <site name="hand_reach" size="0.005" rgba="1 1 1 0"/>
