@@ -93,6 +93,20 @@ def test_the_arm_scene_has_the_native_joints(task):
   assert model.dof_damping[:7] == pytest.approx([10.0] * 7)
 
 
+def test_the_hand_qpos_come_first_and_are_counted():
+  """``num_hand_qpos``: the arm's 7 joints (or the free hand's 3 slides) and
+  the 2 fingers; the object joints follow (trajectories.py rebuilds states
+  from this split)."""
+  for hand, count in (("arm", 9), ("free", 5)):
+    config = base.default_config()
+    config.hand = hand
+    env = TASKS["window-open"](config)
+    model = env.mj_model
+    assert env.num_hand_qpos == count
+    assert model.joint("window_slide").qposadr[0] == count
+    assert model.joint("l_close").qposadr[0] == count - 1
+
+
 def test_an_unknown_hand_is_refused():
   config = base.default_config()
   config.hand = "arms"

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 
@@ -113,7 +114,7 @@ def _our_rollout(task, vectors, act, overrides=None):
     setattr(config, k, v)
   env = ENVS[task](config)
   reset = jax.jit(jax.vmap(env.reset_to_task))
-  n_hand = 5
+  n_hand = env.num_hand_qpos
 
   @jax.jit
   def step(state, action):
@@ -124,7 +125,7 @@ def _our_rollout(task, vectors, act, overrides=None):
     d = state.data
     return (state.obs, state.reward, state.metrics["success"],
             jax.vmap(env.tcp_center)(d), d.mocap_pos[:, 0], d.qpos[:, n_hand:],
-            d.qpos[:, :3])
+            d.qpos[:, :n_hand])
 
   state = reset(jax.random.split(jax.random.PRNGKey(0), len(vectors)),
                 jnp.asarray(vectors, jnp.float32))
@@ -159,9 +160,8 @@ def _our_contacts(env, rec, vectors, steps):
     if movable is not None:
       m.body_pos[movable] = env._movable_body_pos(np.asarray(v))  # pylint: disable=protected-access
     for j, t in enumerate(steps):
-      d.qpos[:3] = rec["hand_qpos"][i, t]
-      d.qpos[3:5] = 0.0
-      d.qpos[5:] = rec["qpos"][i, t]
+      d.qpos[:env.num_hand_qpos] = rec["hand_qpos"][i, t]
+      d.qpos[env.num_hand_qpos:] = rec["qpos"][i, t]
       mujoco.mj_forward(m, d)
       names = set()
       for c in d.contact[:d.ncon]:
@@ -180,8 +180,12 @@ def record(args):
   import policy_export  # pylint: disable=import-outside-toplevel
   os.makedirs(args.out, exist_ok=True)
   weights = os.path.join(args.out, "policy.npz")
-  step = policy_export.save_actor(args.workdir, weights, args.seed_index,
-                                  args.step)
+  if args.weights:  # an exported actor (policy_export.py)
+    shutil.copyfile(args.weights, weights)
+    step = "exported"
+  else:
+    step = policy_export.save_actor(args.workdir, weights, args.seed_index,
+                                    args.step)
   vectors = compare.matched_vectors(args.task, args.resets, args.seed)
   np.save(os.path.join(args.out, "vectors.npy"), vectors)
   print(f"{args.workdir}[{args.seed_index}] step {step}: native ...", flush=True)
@@ -375,6 +379,8 @@ def main(argv=None):
     p.add_argument("--task", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--workdir")
+    p.add_argument("--weights", help="record: an actor exported by "
+                   "policy_export.py, instead of --workdir")
     p.add_argument("--seed_index", type=int, default=0)
     p.add_argument("--step", type=int, default=None)
     p.add_argument("--resets", type=int, default=50)

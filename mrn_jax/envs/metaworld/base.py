@@ -429,6 +429,12 @@ class SawyerEnv(mjx_env.MjxEnv):
     return int(self.SOLVER_ITERATIONS if value is None else value)
 
   @property
+  def num_hand_qpos(self) -> int:
+    """qpos entries of the hand (arm or slides, then both fingers), which
+    come first; the objects' follow."""
+    return len(self._hand_qpos)
+
+  @property
   def action_size(self) -> int:
     return 4
 

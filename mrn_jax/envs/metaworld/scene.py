@@ -24,9 +24,10 @@ and ``objects/assets/xyz_base.xml`` (Farama-Foundation/Metaworld):
   ``rightEndEffector``/``leftEndEffector`` are at the finger tips (local
   x = 0.045).
 * The gripper-base mesh (``eGripperBase``, the part that pushes the button and
-  the window handle) is replaced by one box ``hand_base_col`` that bounds the
-  mesh's vertices measured in the original scene: world offset from the hand
-  (-0.007, 0, 0.066), half sizes (0.033, 0.053, 0.027).
+  the window handle) is collided, as MuJoCo does, by its convex hull:
+  ``hand_base_col`` is a mesh of 37 of the hull's vertices
+  (:data:`GRIPPER_BASE_HULL`), within 2.5 mm of the whole hull, spanning
+  (-0.007, 0, 0.066) +- (0.033, 0.053, 0.027) from the hand in world axes.
 * The table top is a plane at z = 0 (the original's collision box top).
 * Every geom has ``contype = conaffinity = 0``; contacts exist only through
   the task's explicit ``<pair>`` elements, and the list is complete: each of
