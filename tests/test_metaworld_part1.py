@@ -81,23 +81,24 @@ def test_reward_at_hand_built_states(task):
   assert float(rewards[1]) < 2.0
 
 
-# (task, task vector, hand start, world y of the face the hand must stop at):
-# the fixed and the sliding window pane, and the button box's front wall
-# beside the button, all met through the hand's leading-face probes.
+# (task, task vector, hand start, where the original's hand stops): the
+# hand's front (its y + 0.053) after the same walk natively, on the arm
+# (``benchmarks/metaworld_reference/native.py walls``): against the fixed
+# pane's glass and the sash's, and the button box's front wall.
 _WALLS = (
-    ("window-open", (0.0, 0.8, 0.16), (0.1, 0.6, 0.16), 0.8 + 0.013 - 0.012),
-    ("window-open", (0.0, 0.8, 0.16), (-0.1, 0.6, 0.16), 0.8 - 0.013 - 0.012),
-    ("button-press", (0.0, 0.9, 0.115), (0.08, 0.6, 0.115), 0.9 + 0.012 - 0.102),
+    ("window-open", (0.0, 0.8, 0.16), (0.1, 0.6, 0.16), 0.8212),
+    ("window-open", (0.0, 0.8, 0.16), (-0.1, 0.6, 0.16), 0.8024),
+    ("button-press", (0.0, 0.9, 0.115), (0.08, 0.6, 0.115), 0.8246),
 )
 
 
-@pytest.mark.parametrize("task,task_vector,start,face_y", _WALLS)
-def test_hand_stops_at_flat_objects(task, task_vector, start, face_y):
-  """The mocap runs 20+ cm past the face; the hand's front (y + 0.053) stops
-  at it (native MuJoCo), within the contact's give: the base's pairs are
-  MuJoCo's mix of its defaults with the object's (``scene.hand_contact``),
-  as soft as the original's, and the 20 cm lead sinks the front up to 7 mm
-  into the window's pane. Without the pairs it passes through."""
+@pytest.mark.parametrize("task,task_vector,start,native_y", _WALLS)
+def test_hand_stops_at_flat_objects(task, task_vector, start, native_y):
+  """The mocap runs 20+ cm past the face; the hand stops where the
+  original's does, within 1 cm (native MuJoCo on our model, the hand on
+  slides). With the base as its bounding box and each pane one box around
+  its stiles, rails and glass, ours stopped 1.5 and 2.0 cm short of the
+  original at the window's panes; without the pairs it passes through."""
   config = metaworld.base.default_config()
   config.hand = "free"  # started by its slides (qpos[:3]); same gripper
   env = metaworld.TASKS[task](config)
@@ -111,7 +112,7 @@ def test_hand_stops_at_flat_objects(task, task_vector, start, face_y):
     data.mocap_pos[0] = (start[0], min(start[1] + 0.01 * i, 1.0), start[2])
     mujoco.mj_step(model, data, nstep=5)
   front = data.xpos[model.body("hand").id][1] + 0.053
-  assert face_y - 0.01 < front < face_y + 0.01, (task, front, face_y)
+  assert abs(front - native_y) < 0.01, (task, front, native_y)
 
 
 @pytest.fixture(scope="module", params=TASKS)

@@ -345,6 +345,33 @@ def gripper(out):
         f"{len(record['tasks'])} tasks -> {out}")
 
 
+# (task, task vector, hand start): the hand walked along +y into a flat
+# face (tests/test_metaworld_part1.py's cases).
+WALLS = (("window-open", (0.0, 0.8, 0.16), (0.1, 0.6, 0.16)),
+         ("window-open", (0.0, 0.8, 0.16), (-0.1, 0.6, 0.16)),
+         ("button-press", (0.0, 0.9, 0.115), (0.08, 0.6, 0.115)))
+
+
+def walls():
+  """Where the hand stops against flat faces: the mocap walked to each start,
+  then 1 cm per step along +y for 300 steps (20+ cm past the face); prints
+  the hand body's y + 0.053 (the front of the base's hull)."""
+  import mujoco  # pylint: disable=import-outside-toplevel
+  for task, vector, start in WALLS:
+    env = make_env(task)
+    reset_to(env, vector)
+    m, d = env.model, env.data
+    start = np.asarray(start)
+    for _ in range(100):
+      d.mocap_pos[0] += np.clip(start - d.mocap_pos[0], -0.01, 0.01)
+      mujoco.mj_step(m, d, nstep=5)
+    for i in range(300):
+      d.mocap_pos[0] = (start[0], min(start[1] + 0.01 * i, 1.0), start[2])
+      mujoco.mj_step(m, d, nstep=5)
+    front = d.xpos[m.body("hand").id][1] + 0.053
+    print(f"{task} {vector} from {tuple(float(x) for x in start)}: {front:.4f}")
+
+
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="command", required=True)
@@ -377,6 +404,7 @@ def main(argv=None):
   p = sub.add_parser("arm")
   p.add_argument("task", nargs="?", default="button-press",
                  choices=sorted(EXPERTS))
+  sub.add_parser("walls")
   p = sub.add_parser("gripper")
   p.add_argument("out")
   p = sub.add_parser("transfer")
@@ -403,6 +431,8 @@ def main(argv=None):
     reach(args.out, args.steps)
   elif args.command == "arm":
     arm(args.task)
+  elif args.command == "walls":
+    walls()
   elif args.command == "gripper":
     gripper(args.out)
   else:
