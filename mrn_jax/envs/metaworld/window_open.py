@@ -35,7 +35,7 @@ TARGET_OFFSET = (0.2, 0.0, 0.0)  # target = obj_init_pos + this
 TARGET_RADIUS = 0.05  # SawyerXYZEnv.TARGET_RADIUS
 HANDLE_RADIUS = 0.02
 
-_WORLDBODY = """
+_WORLDBODY_TEMPLATE = """
 <body name="window" pos="-0.1 0.785 0.16">
   <geom name="window_post_l" type="box" pos="-0.216 0 0"
         size="0.015 0.03 0.181" rgba="0.6 0.1 0.1 1"/>
@@ -56,51 +56,54 @@ _WORLDBODY = """
           euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
     <geom name="window_handle_bottom" type="capsule" pos="-0.014 -0.06 -0.045"
           euler="1.5708 0 0" size="0.008 0.035" rgba="1 1 1 1" mass="0"/>
-    <geom name="window_sash_stile" type="box" pos="-0.014 -0.013 0"
-          size="0.014 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
-    <geom name="window_sash_stile_l" type="box" pos="-0.19 -0.013 0"
-          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1" mass="0"/>
-    <geom name="window_sash_rail_top" type="box" pos="-0.104 -0.013 0.14"
-          size="0.076 0.012 0.01" rgba="0.6 0.1 0.1 1" mass="0"/>
-    <geom name="window_sash_rail_bottom" type="box" pos="-0.104 -0.013 -0.14"
-          size="0.076 0.012 0.01" rgba="0.6 0.1 0.1 1" mass="0"/>
-    <geom name="window_sash_glass" type="box" pos="-0.104 -0.018 0"
-          size="0.076 0.001 0.13" rgba="0.7 0.8 0.9 0.4" mass="0"/>
-    <geom name="window_sash_bar" type="box" pos="-0.104 -0.022 0"
-          size="0.076 0.003 0.005" rgba="0.6 0.1 0.1 1" mass="0"/>
+    {sash}
     <site name="handleOpenStart" pos="-0.04 -0.095 0" size="0.005"
           rgba="1 0 0 1"/>
     <site name="handleCloseStart" pos="0.01 -0.095 0" size="0.005"
           rgba="0 1 0 1"/>
   </body>
   <body name="windowb_b" pos="0.1 0.013 0">
-    <geom name="window_fixed_stile_l" type="box" pos="-0.09 0 0"
-          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1"/>
-    <geom name="window_fixed_stile_r" type="box" pos="0.09 0 0"
-          size="0.01 0.012 0.15" rgba="0.6 0.1 0.1 1"/>
-    <geom name="window_fixed_rail_top" type="box" pos="0 0 0.14"
-          size="0.08 0.012 0.01" rgba="0.6 0.1 0.1 1"/>
-    <geom name="window_fixed_rail_bottom" type="box" pos="0 0 -0.14"
-          size="0.08 0.012 0.01" rgba="0.6 0.1 0.1 1"/>
-    <geom name="window_fixed_glass" type="box" pos="0 -0.005 0"
-          size="0.08 0.001 0.13" rgba="0.7 0.8 0.9 0.4"/>
-    <geom name="window_fixed_bar" type="box" pos="0 -0.009 0"
-          size="0.08 0.003 0.005" rgba="0.6 0.1 0.1 1"/>
+    {fixed_pane}
   </body>
 </body>
 """
 
+
+
+def _pane(prefix, x, half_length, stiles, y, attrs=""):
+  """One pane's colliders as the original's: the stiles ``((side, x, half
+  width), ...)`` at full height; two rails; the glass 5 mm and a glazing
+  bar 9 mm in front (-y) of the stiles' centre plane ``y``, each
+  ``half_length`` long about ``x``. Returns the MJCF and the geom names."""
+  geoms = [(f"{prefix}_stile_{side}", (sx, y, 0.0), (half_width, 0.012, 0.15))
+           for side, sx, half_width in stiles]
+  geoms += [(f"{prefix}_rail_top", (x, y, 0.14), (half_length, 0.012, 0.01)),
+            (f"{prefix}_rail_bottom", (x, y, -0.14),
+             (half_length, 0.012, 0.01)),
+            (f"{prefix}_glass", (x, y - 0.005, 0.0), (half_length, 0.001, 0.13)),
+            (f"{prefix}_bar", (x, y - 0.009, 0.0), (half_length, 0.003, 0.005))]
+  vec = lambda v: " ".join(f"{c:.10g}" for c in v)
+  xml = "\n    ".join(
+      f'<geom name="{name}" type="box" pos="{vec(pos)}" size="{vec(size)}" '
+      f'rgba="{"0.7 0.8 0.9 0.4" if name.endswith("glass") else "0.6 0.1 0.1 1"}"'
+      f'{attrs}/>' for name, pos, size in geoms)
+  return xml, tuple(name for name, _, _ in geoms)
+
+
+_SASH_XML, _SASH_GEOMS = _pane("window_sash", -0.104, 0.076,
+                               (("r", -0.014, 0.014), ("l", -0.19, 0.01)),
+                               -0.013,
+                               ' mass="0"')
+_FIXED_PANE_XML, _FIXED_PANE_GEOMS = _pane("window_fixed", 0.0, 0.08,
+                                           (("l", -0.09, 0.01), ("r", 0.09, 0.01)),
+                                           0.0)
+_WORLDBODY = _WORLDBODY_TEMPLATE.format(sash=_SASH_XML,
+                                        fixed_pane=_FIXED_PANE_XML)
 _HANDLE_GEOMS = ("window_handle", "window_handle_top", "window_handle_bottom")
-_SASH_GEOMS = ("window_sash_stile", "window_sash_stile_l",
-               "window_sash_rail_top", "window_sash_rail_bottom",
-               "window_sash_glass", "window_sash_bar")
-_FIXED_PANE_GEOMS = ("window_fixed_stile_l", "window_fixed_stile_r",
-                     "window_fixed_rail_top", "window_fixed_rail_bottom",
-                     "window_fixed_glass", "window_fixed_bar")
 _FRAME_GEOMS = ("window_post_l", "window_post_r", "window_rail_top",
                 "window_rail_bottom")
 # The sash's stop: its right stile meets the frame's right post at q = 0.201.
-_SASH_STOP = (("window_sash_stile", "window_post_r", scene.OBJECT_CONTACT),)
+_SASH_STOP = (("window_sash_stile_r", "window_post_r", scene.OBJECT_CONTACT),)
 _PAIRS = (scene.all_hand_pairs(_HANDLE_GEOMS + _SASH_GEOMS +
                                _FIXED_PANE_GEOMS + _FRAME_GEOMS) +
           _SASH_STOP + scene.PAD_TABLE_PAIRS)
