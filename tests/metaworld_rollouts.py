@@ -3,10 +3,13 @@ tests/test_metaworld_base.py, test_metaworld_part1.py, test_metaworld_part2.py
 and the native replay check in tests/test_metaworld_fidelity.py (all in the
 xdist group ``metaworld``, so one process compiles each task once).
 
-The program: ``NUM_ENVS`` resets from given task vectors and reset keys,
-vmapped, then a ``lax.scan`` of ``NUM_STEPS`` steps whose actions come from
-the scripted policy, uniform noise, a task-specific probe or given open-loop
-actions, chosen by a traced ``mode``.
+The programs: ``NUM_ENVS`` resets from given task vectors and reset keys,
+vmapped, and a ``lax.scan`` of ``CHUNK`` steps from given states, whose
+actions come from the scripted policy, uniform noise, a task-specific probe
+or given open-loop actions, chosen by a traced ``mode``. A rollout runs the
+scan chunk after chunk: ``NUM_STEPS`` for a policy, and only as long as the
+recording for a replay (the native recordings are 60 steps; all of a
+task's replay in one rollout, ``Rollouts.replay_all``).
 """
 
 import jax
@@ -18,6 +21,7 @@ from mrn_jax.envs.metaworld import policies
 
 NUM_ENVS = 20
 NUM_STEPS = 160
+CHUNK = 20  # steps per call of the compiled scan; NUM_STEPS is a multiple
 SCRIPTED, RANDOM, PROBE, OPEN_LOOP = 0, 1, 2, 3
 TASKS = ("button-press", "drawer-open", "window-open", "door-open",
          "sweep-into", "hammer")
@@ -41,7 +45,12 @@ _PROBES = {**{task: _still for task in TASKS}, "hammer": _hammer_probe}
 
 
 class Rollouts:
-  """One compiled vmapped reset + scan for a task."""
+  """A task's vmapped reset and a ``CHUNK``-step scan, each compiled once.
+
+  A rollout is the reset, then as many chunks as its steps need: the
+  scripted, random and probe modes run ``NUM_STEPS``, a replay only as many
+  chunks as its recording's length.
+  """
 
   def __init__(self, name):
     self.name = name
@@ -49,9 +58,10 @@ class Rollouts:
     policy, probe = policies.POLICIES[name], _PROBES[name]
     env = self.env
 
-    def run(task_vectors, reset_keys, key, mode, open_loop):
-      states = jax.vmap(env.reset_to_task)(reset_keys, task_vectors)
+    def start(task_vectors, reset_keys):
+      return jax.vmap(env.reset_to_task)(reset_keys, task_vectors)
 
+    def advance(states, key, first_step, mode, open_loop):
       def body(carry, step):
         state, key = carry
         t, given = step
@@ -66,12 +76,27 @@ class Rollouts:
         return (state, key), (state.obs, state.reward,
                               state.metrics["success"])
 
-      _, out = jax.lax.scan(body, (states, key),
-                            (jnp.arange(NUM_STEPS), open_loop))
-      return states.obs, out
+      steps = first_step + jnp.arange(CHUNK)
+      (states, key), out = jax.lax.scan(body, (states, key),
+                                        (steps, open_loop))
+      return states, key, out
 
-    self._run = jax.jit(run)
+    self._start = jax.jit(start)
+    self._advance = jax.jit(advance)
     self._cache = {}
+
+  def _rollout(self, task_vectors, reset_keys, key, mode, open_loop):
+    """obs0 and the per-step (obs, reward, success), as numpy, for the
+    ``len(open_loop)`` (a multiple of ``CHUNK``) steps."""
+    states = self._start(task_vectors, reset_keys)
+    obs0, outs = states.obs, []
+    mode = jnp.int32(mode)
+    for first in range(0, len(open_loop), CHUNK):
+      states, key, out = self._advance(states, key, jnp.int32(first), mode,
+                                       open_loop[first:first + CHUNK])
+      outs.append(out)
+    return np.asarray(obs0), tuple(
+        np.concatenate([np.asarray(out[i]) for out in outs]) for i in range(3))
 
   def task_vectors(self, seed):
     keys = jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS)
@@ -89,38 +114,52 @@ class Rollouts:
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), NUM_ENVS + 1)
     given = (jnp.zeros((NUM_STEPS, NUM_ENVS, 4)) if open_loop is None
              else jnp.asarray(open_loop, jnp.float32))
-    obs0, (obs, reward, success) = self._run(vectors, keys[1:], keys[0],
-                                             mode, given)
-    result = dict(obs0=np.asarray(obs0), obs=np.asarray(obs),
-                  reward=np.asarray(reward), success=np.asarray(success),
+    obs0, (obs, reward, success) = self._rollout(vectors, keys[1:], keys[0],
+                                                 mode, given)
+    result = dict(obs0=obs0, obs=obs, reward=reward, success=success,
                   task_vectors=np.asarray(vectors))
     if task_vectors is None and open_loop is None:
       self._cache[cache_key] = result
     return result
 
   def replay(self, task_vectors, actions):
-    """``fidelity.replay``'s result (the same resets: keys of PRNGKey(0)) for
-    R <= NUM_ENVS resets and T <= NUM_STEPS open-loop ``actions`` (R, T, 4),
-    padded into this program's shape."""
-    r, t = np.shape(actions)[:2]
-    vectors = np.zeros((NUM_ENVS, np.shape(task_vectors)[1]), np.float32)
-    vectors[:] = task_vectors[0]
-    vectors[:r] = task_vectors
+    """``replay_all`` of one recording."""
+    return self.replay_all([(task_vectors, actions)])[0]
+
+  def replay_all(self, recordings):
+    """``fidelity.replay``'s result (the same resets: keys of PRNGKey(0))
+    for each of ``recordings``, ``(task_vectors, actions)`` pairs of R resets
+    and T <= NUM_STEPS open-loop ``actions`` (R, T, 4), all in one rollout
+    (their R summed <= NUM_ENVS), padded into this program's shape."""
+    sizes = [np.shape(actions)[0] for _, actions in recordings]
+    if sum(sizes) > NUM_ENVS:
+      raise ValueError(f"{sizes} resets: more than NUM_ENVS = {NUM_ENVS}")
+    horizon = max(np.shape(actions)[1] for _, actions in recordings)
+    steps = -(-horizon // CHUNK) * CHUNK
+    width = np.shape(recordings[0][0])[1]
+    vectors = np.zeros((NUM_ENVS, width), np.float32)
+    vectors[:] = recordings[0][0][0]
     keys = np.zeros((NUM_ENVS, 2), np.uint32)
-    keys[:r] = np.asarray(jax.random.split(jax.random.PRNGKey(0), r))
-    given = np.zeros((NUM_STEPS, NUM_ENVS, 4), np.float32)
-    given[:t, :r] = np.swapaxes(actions, 0, 1)
-    obs0, (obs, reward, success) = self._run(
+    given = np.zeros((steps, NUM_ENVS, 4), np.float32)
+    offsets = np.cumsum([0] + sizes)
+    for (task_vectors, actions), lo, r in zip(recordings, offsets, sizes):
+      vectors[lo:lo + r] = task_vectors
+      keys[lo:lo + r] = np.asarray(jax.random.split(jax.random.PRNGKey(0), r))
+      given[:np.shape(actions)[1], lo:lo + r] = np.swapaxes(actions, 0, 1)
+    obs0, (obs, reward, success) = self._rollout(
         jnp.asarray(vectors), jnp.asarray(keys), jax.random.PRNGKey(0),
         OPEN_LOOP, jnp.asarray(given))
-    obs0, obs = np.asarray(obs0)[:r, :18], np.asarray(obs)[:t, :r, :18]
-    frames = np.concatenate([obs0[:, None], np.swapaxes(obs, 0, 1)], axis=1)
-    zero = np.zeros((r, 1), np.float32)
-    return {"frames": frames,
-            "reward": np.concatenate(
-                [zero, np.asarray(reward)[:t, :r].T], axis=1),
-            "success": np.concatenate(
-                [zero, np.asarray(success)[:t, :r].T], axis=1)}
+    results = []
+    for (_, actions), lo, r in zip(recordings, offsets, sizes):
+      t, envs = np.shape(actions)[1], slice(lo, lo + r)
+      frames = np.concatenate([obs0[envs, None, :18],
+                               np.swapaxes(obs[:t, envs, :18], 0, 1)], axis=1)
+      zero = np.zeros((r, 1), np.float32)
+      results.append({
+          "frames": frames,
+          "reward": np.concatenate([zero, reward[:t, envs].T], axis=1),
+          "success": np.concatenate([zero, success[:t, envs].T], axis=1)})
+    return results
 
 
 _SHARED = {}
