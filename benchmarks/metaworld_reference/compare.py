@@ -471,6 +471,13 @@ def sensitivity_table(task, workdir, venv, resets, seed, seed_index, step=None):
           for r in rows]
 
 
+def weights_sensitivity_table(task, paths, venv, resets, seed):
+  """:func:`sensitivity_rows` of exported actors (as :func:`weights_table`)."""
+  vectors = matched_vectors(task, resets, seed)
+  return [{"workdir": path, "seed_index": 0, "step": -1, **r}
+          for path in paths for r in sensitivity_rows(task, path, vectors, venv)]
+
+
 def print_sensitivity(rows):
   print("| run | step | variant | success | same outcome as native |")
   print("|---|---|---|---|---|")
@@ -542,10 +549,8 @@ def main(argv=None):
       rows = weights_table(args.task, args.weights, args.venv, args.resets,
                            args.seed)
     else:
-      vectors = matched_vectors(args.task, args.resets, args.seed)
-      rows = [{"workdir": path, "seed_index": 0, "step": -1, **r}
-              for path in args.weights
-              for r in sensitivity_rows(args.task, path, vectors, args.venv)]
+      rows = weights_sensitivity_table(args.task, args.weights, args.venv,
+                                       args.resets, args.seed)
     (print_transfer if args.command == "transfer" else print_sensitivity)(rows)
   else:
     if args.task not in TASKS or not args.workdir:
