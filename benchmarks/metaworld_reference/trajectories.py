@@ -39,9 +39,11 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 EPISODE = 500
-# Hand colliders on each side, for the contact summary.
-NATIVE_HAND_BODIES = ("hand", "rightclaw", "rightpad", "leftclaw", "leftpad",
-                      "right_l6", "right_l5", "right_l4")
+# Hand colliders on each side, for the contact summary. The original's
+# gripper base (its mesh eGripperBase) is a geom of the arm's last link,
+# right_hand, not of the hand body.
+NATIVE_HAND_BODIES = ("hand", "right_hand", "rightclaw", "rightpad",
+                      "leftclaw", "leftpad", "right_l6", "right_l5", "right_l4")
 OUR_HAND_GEOMS = ("hand_base_col", "rightpad_geom", "leftpad_geom",
                   "rightclaw_it", "leftclaw_it")
 
