@@ -47,10 +47,10 @@ KNOWN_GAPS: dict = {}
 def replayed(request):
   task = request.param
   recording = dict(np.load(os.path.join(DATA, f"{task}.npz")))
-  replayed = metaworld_rollouts.shared(task).replay_all(
+  runs = metaworld_rollouts.shared(task).replay_all(
       [(recording["task_vectors"], recording[f"{kind}_actions"])
        for kind in fidelity.ACTION_KINDS])
-  ours = dict(zip(fidelity.ACTION_KINDS, replayed))
+  ours = dict(zip(fidelity.ACTION_KINDS, runs))
   return task, recording, ours
 
 
