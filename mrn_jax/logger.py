@@ -22,7 +22,7 @@ import tqdm
 # the state nor the rows a run writes (num_train_steps extends a run, unless
 # something is sized or scheduled by it: check_workdir's horizon_users).
 RESUMABLE_FIELDS = ("num_train_steps", "progress_bar", "checkpoint_frequency",
-                    "watchdog_factor", "watchdog_min_s")
+                    "checkpoints_kept", "watchdog_factor", "watchdog_min_s")
 
 
 # Fields a config may leave to the machine ('auto'); config.json holds what

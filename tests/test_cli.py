@@ -65,9 +65,13 @@ def test_relaunch_resumes_from_the_checkpoint(tmp_path):
   code, _, err = cli_runs.run_cli(*common, "--config.num_train_steps=200")
   assert code == 0, err[-3000:]
   before = _rows(workdir)
-  code, out, err = cli_runs.run_cli(*common, "--config.num_train_steps=400")
+  # checkpoints_kept may change on a resume: the relaunch keeps 3, not 2.
+  code, out, err = cli_runs.run_cli(*common, "--config.num_train_steps=400",
+                                    "--config.checkpoints_kept=3")
   assert code == 0, err[-3000:]
   assert "resuming from the checkpoint at step 200" in out, out[-2000:]
+  assert sorted(os.listdir(os.path.join(workdir, "checkpoints"))) == [
+      "200", "300", "400"]
   rows = _rows(workdir)
   steps = [int(r["step"]) for r in rows]
   assert steps == [0, 100, 200, 300, 400], steps  # resumed at 200

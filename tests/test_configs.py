@@ -74,6 +74,7 @@ def test_every_field_is_commented():
     ("reward.teacher", "sloppy", "config.reward.teacher: unknown teacher"),
     ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
     ("sac.matmul_dtype", "float16", "config.sac.matmul_dtype: unknown dtype"),
+    ("checkpoints_kept", 0, "config.checkpoints_kept: 0 must be a whole"),
 ])
 def test_bad_values_name_the_field(field, value, match):
   config = _load("surf" if field.startswith("surf.") else "mrn", "tiny")

@@ -27,6 +27,7 @@ def get_config():
   c.video_episodes = 1  # episodes per video (seed 0's policy)
   c.log_frequency = 1000  # env steps per jitted chunk and per log row
   c.checkpoint_frequency = 10_000  # env steps between checkpoints (resume after a crash); 0: only at the end
+  c.checkpoints_kept = 2  # latest checkpoints kept in <workdir>/checkpoints (older ones are deleted)
   c.progress_bar = True  # show a tqdm bar with steps/s and the last evaluation
   c.watchdog_factor = 20.0  # a chunk/eval/feedback call running this many times its kind's median is a stall; 0 disables
   c.watchdog_min_s = 600.0  # the stall deadline is never below this many seconds; 0 disables the watchdog
