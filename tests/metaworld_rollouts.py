@@ -87,7 +87,8 @@ class Rollouts:
 
   def _rollout(self, task_vectors, reset_keys, key, mode, open_loop):
     """obs0 and the per-step (obs, reward, success), as numpy, for the
-    ``len(open_loop)`` (a multiple of ``CHUNK``) steps."""
+    ``len(open_loop)`` (a multiple of ``CHUNK``) steps; the last states are
+    kept as ``self.last_states``."""
     states = self._start(task_vectors, reset_keys)
     obs0, outs = states.obs, []
     mode = jnp.int32(mode)
@@ -95,6 +96,7 @@ class Rollouts:
       states, key, out = self._advance(states, key, jnp.int32(first), mode,
                                        open_loop[first:first + CHUNK])
       outs.append(out)
+    self.last_states = states
     return np.asarray(obs0), tuple(
         np.concatenate([np.asarray(out[i]) for out in outs]) for i in range(3))
 
@@ -117,7 +119,7 @@ class Rollouts:
     obs0, (obs, reward, success) = self._rollout(vectors, keys[1:], keys[0],
                                                  mode, given)
     result = dict(obs0=obs0, obs=obs, reward=reward, success=success,
-                  task_vectors=np.asarray(vectors))
+                  task_vectors=np.asarray(vectors), last=self.last_states)
     if task_vectors is None and open_loop is None:
       self._cache[cache_key] = result
     return result

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mujoco import mjx
 from scipy.spatial.transform import Rotation
 
 from mrn_jax.envs.metaworld import base, rewards
@@ -77,7 +78,8 @@ def rollout():
   out = rollouts(metaworld_rollouts.OPEN_LOOP, open_loop=_open_loop_actions())
   return rollouts.env, {
       "obs": np.concatenate([out["obs0"][None], out["obs"]]),
-      "reward": out["reward"], "task_vector": out["task_vectors"]}
+      "reward": out["reward"], "task_vector": out["task_vectors"],
+      "last": out["last"]}
 
 
 def test_rollout_finite_and_in_bounds(rollout):
@@ -111,6 +113,21 @@ def test_reset_observation_layout(rollout):
   np.testing.assert_allclose(obs0[:, 7:11], np.broadcast_to(
       [1.0, 0, 0, 0], (NUM_ENVS, 4)), atol=1e-6)
   np.testing.assert_array_equal(obs0[:, 11:18], 0.0)
+
+
+def test_the_observation_is_of_the_state_after_the_step(rollout):
+  """As Meta-world's ``step``, which runs ``mj_forward`` after the physics:
+  the observation's frame (hand, gripper opening, objects) is where the
+  step's last substep left them, not where they were before that substep
+  (2.5 ms earlier: up to 7 mm off on these envs)."""
+  env, out = rollout
+  last = out["last"]
+  frames = jax.jit(jax.vmap(lambda info, data: env.current_frame(
+      mjx.kinematics(env.model_for(info), data))))(last.info, last.data)
+  # The random actions' envs move, so a stale frame would be millimetres off.
+  assert np.abs(out["obs"][-1, :, :3] - out["obs"][-2, :, :3]).max() > 3e-3
+  np.testing.assert_allclose(np.asarray(last.obs[:, :18]), np.asarray(frames),
+                             atol=2e-5)
 
 
 def test_previous_frame_slot(rollout):

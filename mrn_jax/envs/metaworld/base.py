@@ -18,7 +18,7 @@ A task subclasses :class:`SawyerEnv` and provides
 Facts reproduced (Meta-world 3.1.1's ``sawyer_xyz_env.py``): action ``a[:3]`` clipped to [-1, 1], times
 1/100, added to ``mocap_pos`` and clipped to the mocap bounds
 (-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper ``ctrl = [a3, -a3]``; frame_skip 5
-at 2.5 ms; the 39-dim observation ``[hand xpos, gripper opening, 14 object
+at 2.5 ms, then the kinematics of the state reached (its ``mj_forward``); the 39-dim observation ``[hand xpos, gripper opening, 14 object
 slots, previous [0:18], goal]`` clipped to ``sawyer_observation_space``
 before the reward; goal zeroed unless ``goal_observable``.
 
@@ -377,6 +377,10 @@ class SawyerEnv(mjx_env.MjxEnv):
     grip = jnp.clip(action[3], -1.0, 1.0)  # MuJoCo clamps ctrl (ctrllimited)
     data = mjx_env.step(model, data, jnp.stack([grip, -grip]),
                         self.n_substeps)
+    # Meta-world runs mj_forward after the physics: the observation and the
+    # reward read the positions the last substep integrated to, where
+    # mjx.step leaves those of the state before it (2.5 ms earlier).
+    data = mjx.kinematics(model, data)
     obs, reward, success, terms = self.evaluate(data, state.info,
                                                 state.obs[:18], action)
     metrics = dict(terms, success=success)
@@ -392,7 +396,8 @@ class SawyerEnv(mjx_env.MjxEnv):
     Also usable on hand-built states (set qpos, run ``mjx.kinematics``).
 
     Args:
-      data: state after the physics step (kinematics computed).
+      data: state after the physics step, its kinematics computed from its
+        qpos (``mjx.kinematics``).
       info: ``State.info`` of the episode (targets, init_tcp, ...).
       prev_frame: the previous observation's ``[0:18]``.
       action: the action of this step (some rewards read it).
