@@ -35,6 +35,7 @@ HAND_TARGET = 0.01  # m, after 10 and 50 steps
 OBJECT_TARGET = 0.02  # m, after 50 expert steps
 GRIPPER_TARGET = 0.05  # |obs[3] difference| after 50 steps
 RETURN_TARGET = 0.10  # relative error of the 60-step return
+FREE_HAND_BOUND = 0.001  # m, the hand under the random actions (no contact)
 LIFT_TARGET = 0.01  # m, the hammer's height 45 steps into the lift
 
 # (task, actions, what) -> bound, where the target is not met yet: none with
@@ -71,6 +72,19 @@ def test_open_loop_hand_and_objects_follow_native(replayed, kind):
     obj = float(np.median(errors[50]["object"]))
     bound = _bound(task, kind, "object@50", OBJECT_TARGET)
     assert obj <= bound, (task, obj, bound)
+
+
+def test_the_hand_in_free_motion_follows_the_native_arm_within_1mm(replayed):
+  """Under the smooth random actions the hand meets nothing, so only the
+  arm, the weld and the step's bookkeeping move it. An observation read
+  before the step's last substep (mjx.step's positions without the
+  kinematics of the state reached) was 1.0-1.4 mm off here on five tasks."""
+  task, recording, ours = replayed
+  errors = fidelity.errors(task, recording["random_frames"],
+                           ours["random"]["frames"], steps=(10, 50))
+  for step in (10, 50):
+    hand = float(np.median(errors[step]["hand"]))
+    assert hand <= FREE_HAND_BOUND, (task, step, hand)
 
 
 @pytest.mark.parametrize("kind", fidelity.ACTION_KINDS)
