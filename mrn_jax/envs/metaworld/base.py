@@ -15,12 +15,14 @@ A task subclasses :class:`SawyerEnv` and provides
 * ``_object_obs(data) -> (14,)``: the obs object block ``[4:18]``,
 * ``_reward(obs, data, info, action) -> (reward, success, terms)``.
 
-Facts reproduced (Meta-world 3.1.1's ``sawyer_xyz_env.py``): action ``a[:3]`` clipped to [-1, 1], times
-1/100, added to ``mocap_pos`` and clipped to the mocap bounds
-(-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper ``ctrl = [a3, -a3]``; frame_skip 5
-at 2.5 ms, then the kinematics of the state reached (its ``mj_forward``); the 39-dim observation ``[hand xpos, gripper opening, 14 object
-slots, previous [0:18], goal]`` clipped to ``sawyer_observation_space``
-before the reward; goal zeroed unless ``goal_observable``.
+Facts reproduced (Meta-world 3.1.1's ``sawyer_xyz_env.py``): action
+``a[:3]`` clipped to [-1, 1], times 1/100, added to ``mocap_pos`` and clipped
+to the mocap bounds (-0.5, 0.40, 0.05)/(0.5, 1.0, 0.5); gripper
+``ctrl = [a3, -a3]``; frame_skip 5 at 2.5 ms, then the kinematics of the
+state reached (its ``mj_forward``); the 39-dim observation ``[hand xpos,
+gripper opening, 14 object slots, previous [0:18], goal]`` clipped to
+``sawyer_observation_space`` before the reward; goal zeroed unless
+``goal_observable``.
 
 Hand reset: ``hand_reset_iterations`` x (mocap at ``HAND_INIT_POS``, gripper
 open ``[-1, 1]``, 5 substeps), then ``init_tcp = tcp_center``. It starts from
