@@ -31,6 +31,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 FORMAT = 1  # bump when the layout of the saved tree changes
+MAX_TO_KEEP = 2  # checkpoints kept when the config has no checkpoints_kept
 
 
 class CheckpointError(RuntimeError):
@@ -98,7 +99,7 @@ def _placed_like(restored, leaf):
 
 
 class Checkpointer:
-  """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the last 2.
+  """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the latest few.
 
   ``restore_latest(template)`` returns ``None`` when nothing was saved, so a
   relaunch with the same workdir resumes where the last checkpoint left off.
@@ -114,7 +115,7 @@ class Checkpointer:
       nothing, removes nothing, leaves its temporary directories alone).
   """
 
-  def __init__(self, directory: str, max_to_keep: int = 2,
+  def __init__(self, directory: str, max_to_keep: int = MAX_TO_KEEP,
                warn: Callable[[str], None] = _warn, read_only: bool = False):
     self.directory = os.path.abspath(directory)
     self.warn = warn

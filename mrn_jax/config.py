@@ -126,9 +126,10 @@ def validate(config) -> None:
          config.checkpoint_frequency % config.log_frequency == 0,
          "checkpoint_frequency",
          "must be 0 or a non-negative multiple of log_frequency")
-  kept = config.get("checkpoints_kept", 2)
-  _check(isinstance(kept, int) and kept >= 1, "checkpoints_kept",
-         f"{kept!r} must be a whole number of at least 1")
+  if "checkpoints_kept" in config:  # else the Checkpointer's default
+    kept = config.checkpoints_kept
+    _check(isinstance(kept, int) and kept >= 1, "checkpoints_kept",
+           f"{kept!r} must be a whole number of at least 1")
   video_frequency = config.get("video_frequency", 0)
   _check(isinstance(video_frequency, int) and video_frequency >= 0 and
          video_frequency % config.log_frequency == 0, "video_frequency",

@@ -269,7 +269,8 @@ def run(trainer, workdir: str, *, progress_bar=None,
     print(f"warning: {idle}", file=sys.stderr, flush=True)
   bar = config.progress_bar if progress_bar is None else progress_bar
   ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"),
-                                 max_to_keep=config.get("checkpoints_kept", 2))
+                                 max_to_keep=config.get("checkpoints_kept",
+                                                        checkpoint.MAX_TO_KEEP))
   ts = trainer.init_run_state()
   restored = ckpt.restore_latest(ts)
   if restored is not None:

@@ -1,4 +1,5 @@
-"""One persistent XLA compilation cache for the whole test run.
+"""One persistent XLA compilation cache for the whole test run, and XLA's
+LLVM back end without its optimisations.
 
 Most of the suite's time is XLA compiling MJX programs, and many tests (in
 several files, in both xdist workers, and a run relaunched within a test)
@@ -7,6 +8,15 @@ and the workers inherit it through ``MRN_TEST_XLA_CACHE``; a program that
 took at least half a second to compile is compiled once per run. Cached
 executables are the ones XLA built, so results do not change (the
 bit-identity tests still compare runs bit for bit).
+
+The suite's programs are compiled with ``--xla_backend_optimization_level=0``
+(unless ``XLA_FLAGS`` sets the level): nearly all of them run for a few
+steps, and LLVM's optimisation passes took about half of their compile
+time (a tiny trainer's test: 92 s of CPU at the default level, 41 s
+without). The flag goes into ``XLA_FLAGS`` before any JAX backend starts,
+so the workers and every subprocess a test starts compile the same way. A
+program that runs long enough to pay for the passes asks for them with
+``OPTIMIZED`` (``jax.jit(..., compiler_options=OPTIMIZED)``).
 """
 
 import os
@@ -15,6 +25,12 @@ import tempfile
 
 import jax
 import pytest
+
+LEVEL_FLAG = "--xla_backend_optimization_level"
+OPTIMIZED = {"xla_backend_optimization_level": 2}  # XLA's default level
+if LEVEL_FLAG not in os.environ.get("XLA_FLAGS", ""):
+  os.environ["XLA_FLAGS"] = " ".join(
+      filter(None, [os.environ.get("XLA_FLAGS"), f"{LEVEL_FLAG}=0"]))
 
 CACHE_ENV = "MRN_TEST_XLA_CACHE"
 CACHE_PREFIX = "mrn_jax_test_xla_cache_"

@@ -16,10 +16,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import conftest
 from mrn_jax.envs import registry
 from mrn_jax.envs.metaworld import policies
 
-NUM_ENVS = 20
+NUM_ENVS = 12  # the replays: 6 expert and 6 random resets side by side
 NUM_STEPS = 160
 CHUNK = 20  # steps per call of the compiled scan; NUM_STEPS is a multiple
 SCRIPTED, RANDOM, PROBE, OPEN_LOOP = 0, 1, 2, 3
@@ -81,8 +82,11 @@ class Rollouts:
                                         (steps, open_loop))
       return states, key, out
 
-    self._start = jax.jit(start)
-    self._advance = jax.jit(advance)
+    self._start = jax.jit(start, compiler_options=conftest.OPTIMIZED)
+    # 19 chunks per task: worth LLVM's optimisations (which the suite turns
+    # off, tests/conftest.py): window-open's chunk ran in 3.8 s with them
+    # and 14.9 s without, for 56 s of compile against 35.
+    self._advance = jax.jit(advance, compiler_options=conftest.OPTIMIZED)
     self._cache = {}
 
   def _rollout(self, task_vectors, reset_keys, key, mode, open_loop):

@@ -1,6 +1,6 @@
 """Sawyer base: reward helpers, observation layout, hand control, reset.
 
-The env checks run button-press's compiled rollout (20 envs, 160 steps,
+The env checks run button-press's compiled rollout (12 envs, 160 steps,
 here with open-loop actions), which the other Meta-world test files share
 (``tests/metaworld_rollouts.py``).
 """

@@ -58,7 +58,7 @@ def test_reset_and_steps_are_finite(rollouts):
 
 # Meta-world's v3 expert's success on the original, 50 matched resets
 # (``benchmarks/metaworld_reference/compare.py experts``): where it is below
-# 1, ours is held to it, less 0.1 for the sampling noise of 20 resets.
+# 1, ours is held to it, less 0.1 for the sampling noise of 12 resets.
 NATIVE_EXPERT_SUCCESS = {"door-open": 0.98, "sweep-into": 0.88, "hammer": 1.0}
 
 
