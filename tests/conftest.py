@@ -32,6 +32,16 @@ if LEVEL_FLAG not in os.environ.get("XLA_FLAGS", ""):
   os.environ["XLA_FLAGS"] = " ".join(
       filter(None, [os.environ.get("XLA_FLAGS"), f"{LEVEL_FLAG}=0"]))
 
+
+
+def xla_flags_with_devices(count: int) -> str:
+  """This run's ``XLA_FLAGS`` (its optimisation level) and ``count`` host
+  devices, for a subprocess."""
+  return " ".join(filter(None, [
+      os.environ.get("XLA_FLAGS"),
+      f"--xla_force_host_platform_device_count={count}"]))
+
+
 CACHE_ENV = "MRN_TEST_XLA_CACHE"
 CACHE_PREFIX = "mrn_jax_test_xla_cache_"
 _made_here = []  # the cache this process made, removed when the run ends

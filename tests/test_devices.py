@@ -16,6 +16,7 @@ import pytest
 from mrn_jax import hosts
 
 import cli_runs
+import conftest
 import test_seeds
 
 # One worker for this file and tests/test_seeds.py: the two-process test
@@ -180,7 +181,7 @@ def test_mjx_states_keep_their_placement_over_two_devices(tmp_path):
   subprocess.run([sys.executable, os.path.join(ROOT, "tests",
                                                "device_checks.py"),
                   str(tmp_path), "mjx"], check=True, cwd=ROOT, timeout=600,
-                 env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"))
+                 env=_env(XLA_FLAGS=conftest.xla_flags_with_devices(2)))
   found = json.loads((tmp_path / "mjx.json").read_text())
   for task in ("cheetah_run", "button-press"):
     for axis, what in (("envs", "2 envs"), ("seeds", "2 seeds")):

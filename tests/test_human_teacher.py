@@ -38,7 +38,7 @@ def _setup(seed: int):
 
 def test_human_session_with_the_oracles_labels_is_the_oracle_session():
   """Select, label on the host, update: with the oracle's labels the state
-  equals the scripted oracle session's, leaf for leaf."""
+  is the scripted oracle session's, leaf for leaf."""
   key, optimizer, store, state, prefs = _setup(0)
   trainer = reward.make_reward_trainer(optimizer, max_epochs=3)
   scripted = jax.jit(reward.make_feedback_session(
@@ -57,9 +57,13 @@ def test_human_session_with_the_oracles_labels_is_the_oracle_session():
     got_state, got_prefs, got_metrics = jax.jit(update)(
         state, prefs, pairs.replace(render_state0=None, render_state1=None),
         label, valid, key)
-    for want, got in ((want_state, got_state), (want_prefs, got_prefs)):
-      for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
-        np.testing.assert_array_equal(a, b)
+    # The stored pairs and labels bit for bit; the reward learner after
+    # its update to the last bits (two programs, whose kernels XLA may
+    # round differently: 1e-9 apart here without LLVM's optimisations).
+    for a, b in zip(jax.tree.leaves(want_prefs), jax.tree.leaves(got_prefs)):
+      np.testing.assert_array_equal(a, b)
+    for a, b in zip(jax.tree.leaves(want_state), jax.tree.leaves(got_state)):
+      np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-8)
     assert int(got_metrics["reward/labelled"]) == QUERIES
     # the pairs' physics positions are the ones recorded with their obs
     np.testing.assert_array_equal(pairs.render_state0[..., :2], pairs.obs0)

@@ -164,7 +164,8 @@ def test_update_runs_a_traced_number_of_epochs(probe):
   traced, _, traced_metrics = update(params, opt_state, batch, key, 0.2,
                                      jnp.int32(8))
   none, _, _ = update(params, opt_state, batch, key, 0.2, jnp.int32(0))
-  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6),
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6,
+                                                      atol=1e-8),
                every, traced)
   np.testing.assert_allclose(every_metrics["training/policy_loss"],
                              traced_metrics["training/policy_loss"],

@@ -12,6 +12,8 @@ import pytest
 from experiments.configs import mrn
 from mrn_jax import chunks, envs, seeds, train
 
+import conftest
+
 XDIST_GROUP = "seeds"  # tests/test_devices.py runs this file's config
 pytestmark = pytest.mark.xdist_group(XDIST_GROUP)
 
@@ -158,7 +160,7 @@ def test_seed_and_env_axes_over_two_devices_match_one_device(seeds_runs,
   import sys
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
   env = dict(os.environ, JAX_PLATFORMS="cpu",
-             XLA_FLAGS="--xla_force_host_platform_device_count=2")
+             XLA_FLAGS=conftest.xla_flags_with_devices(2))
   env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
   subprocess.run([sys.executable, os.path.join(root, "tests",
                                                "device_checks.py"),
