@@ -99,7 +99,7 @@ def _placed_like(restored, leaf):
 
 
 class Checkpointer:
-  """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the latest few.
+  """Saves ``TrainState`` pytrees under ``directory/<step>``, keeps the latest.
 
   ``restore_latest(template)`` returns ``None`` when nothing was saved, so a
   relaunch with the same workdir resumes where the last checkpoint left off.

@@ -19,15 +19,19 @@ import os
 FLAGS = {"--xla_cpu_use_fusion_emitters": "false"}
 
 
-def apply(environ=os.environ) -> str:
-  """Adds each of :data:`FLAGS` the user has not set to ``XLA_FLAGS``.
+def apply(environ=os.environ, flags=None) -> str:
+  """Adds each of ``flags`` the user has not set to ``XLA_FLAGS``.
+
+  Args:
+    environ: the environment whose ``XLA_FLAGS`` changes.
+    flags: flag -> value; :data:`FLAGS` by default.
 
   Returns:
     The new value of ``XLA_FLAGS``.
   """
   words = environ.get("XLA_FLAGS", "").split()
   present = {w.split("=", 1)[0] for w in words}
-  words += [f"{flag}={value}" for flag, value in FLAGS.items()
+  words += [f"{flag}={value}" for flag, value in (flags or FLAGS).items()
             if flag not in present]
   environ["XLA_FLAGS"] = " ".join(words)
   return environ["XLA_FLAGS"]

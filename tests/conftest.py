@@ -26,12 +26,10 @@ import tempfile
 import jax
 import pytest
 
-LEVEL_FLAG = "--xla_backend_optimization_level"
-OPTIMIZED = {"xla_backend_optimization_level": 2}  # XLA's default level
-if LEVEL_FLAG not in os.environ.get("XLA_FLAGS", ""):
-  os.environ["XLA_FLAGS"] = " ".join(
-      filter(None, [os.environ.get("XLA_FLAGS"), f"{LEVEL_FLAG}=0"]))
+from mrn_jax import xla_flags
 
+OPTIMIZED = {"xla_backend_optimization_level": 2}  # XLA's default level
+xla_flags.apply(os.environ, {"--xla_backend_optimization_level": "0"})
 
 
 def xla_flags_with_devices(count: int) -> str:

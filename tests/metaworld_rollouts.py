@@ -82,10 +82,11 @@ class Rollouts:
                                         (steps, open_loop))
       return states, key, out
 
+    # 19 chunks per task (and a reset of 250 physics steps per rollout):
+    # worth LLVM's optimisations, which the suite turns off
+    # (tests/conftest.py). window-open's chunk ran in 3.8 s with them and
+    # 14.9 s without, for 56 s of compile against 35.
     self._start = jax.jit(start, compiler_options=conftest.OPTIMIZED)
-    # 19 chunks per task: worth LLVM's optimisations (which the suite turns
-    # off, tests/conftest.py): window-open's chunk ran in 3.8 s with them
-    # and 14.9 s without, for 56 s of compile against 35.
     self._advance = jax.jit(advance, compiler_options=conftest.OPTIMIZED)
     self._cache = {}
 
