@@ -33,7 +33,7 @@ MACHINE_FIELDS = ("sac.matmul_dtype",)
 
 # Columns that measure time, the only ones allowed to differ between a resumed
 # and an uninterrupted run.
-TIMING_COLUMNS = ("training/steps_per_s",)
+TIMING_COLUMNS = ("training/steps_per_s", "time/wall_s")
 
 
 def read_metrics(workdir: str, drop_timing: bool = True) -> list[dict]:

@@ -107,6 +107,17 @@ def _non_finite(metrics: dict) -> list[str]:
           for k in sorted(bad, key=lambda k: (k.startswith("health/"), k))]
 
 
+def _stamp_wall(per_seed: list[dict], since: float) -> float:
+  """Sets ``time/wall_s`` of a log row, the wall seconds since ``since``
+  (the previous row, or the start of this process's run, its compile
+  included), on every seed's metrics; returns now. A run's wall time is the
+  sum of one seed's column."""
+  now = time.perf_counter()
+  for metrics in per_seed:
+    metrics["time/wall_s"] = now - since
+  return now
+
+
 def _chunk_kind(config, step: int, learns_reward: bool) -> str:
   """The watchdog's kind of the chunk starting at ``step`` (its phase), so a
   slow update chunk is not measured against fast seed-phase ones."""
@@ -263,6 +274,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
   from mrn_jax import checkpoint, logger as logger_lib, watchdog as wd_lib
 
   config = trainer.config
+  clock = time.perf_counter()  # time/wall_s of the first row counts from here
   _say(f"placement: {trainer.placement.describe()}")
   idle = trainer.placement.idle_warning()
   if idle:
@@ -308,6 +320,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
     if restored is None:
       with watchdog.watch("eval", 0, "evaluation at step 0"):
         last = trainer.run_eval(ts, 0)
+      clock = _stamp_wall(last, clock)
       log.write_seeds(0, last)
     while step < config.num_train_steps:
       if stop.received is not None:
@@ -352,6 +365,7 @@ def run(trainer, workdir: str, *, progress_bar=None,
         metrics.update(extra[i])
         if evaluated:
           metrics.update(evals[i])
+      clock = _stamp_wall(per_seed, clock)
       log.write_seeds(step, per_seed)
       for seed, metrics in zip(trainer.seeds, per_seed):
         bad = _non_finite(metrics)

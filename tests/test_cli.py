@@ -8,6 +8,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -41,8 +42,10 @@ PROBE_RUN = ["--config", "experiments/configs/sac.py:tiny", _CACHE,
 
 def test_sac_cli_run_writes_the_run_directory(tmp_path):
   workdir = str(tmp_path / "run")
+  start = time.perf_counter()
   code, out, err = cli_runs.run_cli(*PROBE_RUN, "--workdir", workdir,
                                     "--config.num_train_steps=200")
+  elapsed = time.perf_counter() - start
   assert code == 0, err[-3000:]
   assert "true return" in out
   rows = _rows(workdir)
@@ -57,6 +60,12 @@ def test_sac_cli_run_writes_the_run_directory(tmp_path):
   assert os.listdir(os.path.join(workdir, "tb"))
   assert sorted(os.listdir(os.path.join(workdir, "checkpoints"))) == [
       "100", "200"]
+  # time/wall_s: each row's own seconds (start-up, evaluations and
+  # checkpoints too), so they add up to the run's wall time: more than its
+  # train chunks alone, less than the whole call.
+  wall = [float(r["time/wall_s"]) for r in rows]
+  chunks = sum(100 / float(r["training/steps_per_s"]) for r in rows[1:])
+  assert min(wall) > 0 and chunks < sum(wall) <= elapsed, (wall, chunks)
 
 
 def test_relaunch_resumes_from_the_checkpoint(tmp_path):
