@@ -49,11 +49,14 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import dataclasses
+import math
 import os
 import queue
 import subprocess
 import sys
 import time
+
+from experiments import stats
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 CONFIGS = os.path.join(_HERE, "configs")
@@ -288,14 +291,29 @@ def _metric(task: str) -> str:
   return "eval/success" if task in METAWORLD else "eval/episode_return"
 
 
+def versus_pebble(finals: dict) -> dict:
+  """``{(task, labels, algo): Welch p}`` of each preference method's final
+  values against PEBBLE's in the cell of the same task and labels (the
+  paper's claim is MRN against PEBBLE); ``finals`` maps the same keys to
+  the per-seed final values."""
+  out = {}
+  for (task, labels, algo), values in finals.items():
+    pebble = finals.get((task, labels, "pebble"))
+    if algo not in ("pebble", "sac") and pebble is not None:
+      out[(task, labels, algo)] = stats.welch(values, pebble).p
+  return out
+
+
 def report(cells: list[Cell], root: str) -> str:
   """Writes the figures and ``results.md`` under ``root``; returns the
   Markdown."""
   from experiments import plot
   lines = ["| figure | task | algo | labels | seeds | steps | final "
-           "(mean ± std) | Q-error, normalised (mean ± std) | paper Q-MSE "
-           "(Table 1) |", "|---|---|---|---|---|---|---|---|---|"]
+           "(mean ± std) | vs PEBBLE, Welch p | Q-error, normalised "
+           "(mean ± std) | paper Q-MSE (Table 1) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
   by_figure: dict = {}
+  rows, finals = [], {}
   for cell in cells:
     workdir = os.path.join(root, cell.name)
     if not os.path.exists(os.path.join(workdir, "metrics.csv")):
@@ -314,13 +332,21 @@ def report(cells: list[Cell], root: str) -> str:
     for figure in cell.figures:
       by_figure.setdefault(figure, {}).setdefault(cell.task, []).append(
           (label, steps, table))
+    labels = (cell.labels or cell.config().reward.max_feedback
+              if cell.algo != "sac" else 0)
+    finals[(cell.task, labels, cell.algo)] = table[:, -1]
+    rows.append((cell, labels, steps, table,
+                 row.get("eval/q_mse_normalized")))
+  p_values = versus_pebble(finals)
+  for cell, labels, steps, table, q in rows:
     final = f"{table[:, -1].mean():.3g} ± {table[:, -1].std():.2g}"
-    q = row.get("eval/q_mse_normalized")
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
+    p = p_values.get((cell.task, labels, cell.algo))
+    p_text = "—" if p is None or math.isnan(p) else f"{p:.2g}"
     lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {cell.algo} | "
-                 f"{'—' if cell.algo == 'sac' else cell.labels or cell.config().reward.max_feedback} | "
-                 f"{table.shape[0]} | {int(steps[-1])} | {final} | {q_text} | "
+                 f"{labels or '—'} | {table.shape[0]} | {int(steps[-1])} | "
+                 f"{final} | {p_text} | {q_text} | "
                  f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")
   for figure, tasks in by_figure.items():
     _plot_figure(figure, tasks, os.path.join(root, f"{figure}.png"))

@@ -163,3 +163,21 @@ def test_bad_arguments_are_refused(capsys, argv, message):
   assert e.value.code == 2
   err = capsys.readouterr().err
   assert err.startswith("usage: ") and message in err.splitlines()[-1], err
+
+
+def test_each_preference_cell_is_tested_against_pebble_s():
+  """The report's Welch p-value pairs a method's cell with PEBBLE's of the
+  same task and labels, and leaves SAC and PEBBLE itself without one."""
+  from experiments import stats
+  finals = {("walker_walk", 100, "pebble"): [1.0, 2.0, 3.0],
+            ("walker_walk", 100, "mrn"): [2.0, 4.0, 5.0],
+            ("walker_walk", 50, "mrn"): [9.0, 8.0, 7.0],
+            ("walker_walk", 50, "pebble"): [1.0, 1.5, 2.5],
+            ("walker_walk", 0, "sac"): [5.0, 6.0],
+            ("cheetah_run", 100, "mrn"): [1.0, 2.0]}
+  p = reproduce.versus_pebble(finals)
+  assert p == {("walker_walk", 100, "mrn"):
+               stats.welch([2.0, 4.0, 5.0], [1.0, 2.0, 3.0]).p,
+               ("walker_walk", 50, "mrn"):
+               stats.welch([9.0, 8.0, 7.0], [1.0, 1.5, 2.5]).p}
+  assert p["walker_walk", 50, "mrn"] < 0.01 < p["walker_walk", 100, "mrn"]
