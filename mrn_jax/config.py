@@ -138,6 +138,11 @@ def validate(config) -> None:
     _check(registry.get_spec(config.task).family != "probe",
            "video_frequency", f"{config.task!r} is a probe: nothing to render")
     _positive_int(config, "video_episodes")
+    for field in ("video_width", "video_height"):
+      if field in config:  # else the renderer's default size
+        _positive_int(config, field)
+        _check(config[field] % 2 == 0, field,
+               f"H.264 needs even sizes, got {config[field]}")
   for field in ("watchdog_factor", "watchdog_min_s"):
     value = config.get(field, 1.0)  # configs without it get the default
     _check(isinstance(value, (int, float)) and not isinstance(value, bool)

@@ -163,11 +163,13 @@ def _write_video(trainer, ts, workdir: str, step: int, log) -> str:
   state = seeds_lib.unstack(ts, 0) if trainer.num_seeds > 1 else ts
   policy_fn, params = render.policy_of(trainer, state)
   path = os.path.join(workdir, "videos", f"step_{step}.mp4")
+  size = {k: config[f"video_{k}"] for k in ("width", "height")
+          if f"video_{k}" in config}
   _, preview = render.policy_video(
       config.task, env, policy_fn, params, path,
       episodes=config.video_episodes, episode_length=trainer.episode_length,
       header=[f"{config.algo} {config.task} step {step}"],
-      key=jax.random.PRNGKey(config.seed), keep_every=4)
+      key=jax.random.PRNGKey(config.seed), keep_every=4, **size)
   if preview is not None:
     log.add_video(step, "eval/video", preview[:, ::2, ::2],
                   render.control_fps(env) / 4)

@@ -293,6 +293,7 @@ def test_a_tiny_walker_run_is_labelled_in_the_page_and_resumes_from_the_log(
   screenshot = os.environ.get("MRN_SCREENSHOT") == "1"
   if not screenshot:  # tiny videos; the screenshot uses the default size
     config.human.video_width, config.human.video_height = 96, 72
+    config.video_width, config.video_height = 96, 72
   workdir = str(tmp_path / "run")
   outcome = {}
 
@@ -344,6 +345,7 @@ def test_a_tiny_walker_run_is_labelled_in_the_page_and_resumes_from_the_log(
   from mrn_jax import render
   video = render.video_info(os.path.join(workdir, "videos", "step_1000.mp4"))
   assert video["codec"] == "h264" and video["frames"] == 250  # 1 episode
+  assert screenshot or video["size"] == (96, 72)  # video_width, _height
   assert ("eval/video", 1000) in _image_summaries(os.path.join(workdir, "tb"))
   template = jax.eval_shape(train.make_trainer(config).init_state,
                             jax.random.PRNGKey(0))  # shapes only

@@ -25,6 +25,8 @@ def get_config():
   c.num_eval_episodes = 10  # parallel deterministic evaluation episodes
   c.video_frequency = 0  # env steps between videos of the deterministic policy (<workdir>/videos/step_<N>.mp4 and TensorBoard); 0: none
   c.video_episodes = 1  # episodes per video (seed 0's policy)
+  c.video_width = 320  # width of those videos in pixels (even)
+  c.video_height = 240  # height of those videos in pixels (even)
   c.log_frequency = 1000  # env steps per jitted chunk and per log row
   c.checkpoint_frequency = 10_000  # env steps between checkpoints (resume after a crash); 0: only at the end
   c.checkpoints_kept = 2  # latest checkpoints kept in <workdir>/checkpoints (older ones are deleted)
