@@ -438,10 +438,12 @@ def our_variants():
 
 
 def sensitivity_rows(task, weights, vectors, venv):
-  """Success of an exported actor on each variant of each side, and the
-  share of resets whose outcome (success or not) equals the unchanged
-  native task's."""
-  outcomes = {}
+  """Success and mean return of an exported actor on each variant of each
+  side, the share of resets whose outcome (success or not) equals the
+  unchanged native task's, and the median over resets of |return − the
+  unchanged native task's return| (how far a small change moves a reset's
+  return, to set beside ours against native)."""
+  outcomes, returns = {}, {}
   with tempfile.TemporaryDirectory() as tmp:
     np.save(os.path.join(tmp, "v.npy"), vectors)
     for name, flags in NATIVE_VARIANTS:
@@ -449,14 +451,18 @@ def sensitivity_rows(task, weights, vectors, venv):
       run_native(venv, "transfer", task, weights, out, "--vectors",
                  os.path.join(tmp, "v.npy"), *flags)
       outcomes[name] = np.load(out)["success"] > 0
+      returns[name] = np.load(out)["returns"]
   act = policy_export.numpy_policy(weights)
   for name, overrides in our_variants():
-    _, success = our_closed_loop(task, vectors, act, False,
-                                 overrides=overrides)
+    returns[name], success = our_closed_loop(task, vectors, act, False,
+                                             overrides=overrides)
     outcomes[name] = success > 0
-  base = outcomes["native"]
+  base, base_return = outcomes["native"], returns["native"]
   return [{"task": task, "variant": name, "success": float(o.mean()),
-           "same_as_native": float((o == base).mean())}
+           "same_as_native": float((o == base).mean()),
+           "return": float(returns[name].mean()),
+           "return_gap": float(np.median(np.abs(returns[name] -
+                                                base_return)))}
           for name, o in outcomes.items()]
 
 
@@ -479,12 +485,14 @@ def weights_sensitivity_table(task, paths, venv, resets, seed):
 
 
 def print_sensitivity(rows):
-  print("| run | step | variant | success | same outcome as native |")
-  print("|---|---|---|---|---|")
+  print("| run | step | variant | success | same outcome as native | mean "
+        "return | median |return - native's| per reset |")
+  print("|---|---|---|---|---|---|---|")
   for r in rows:
     print(f"| {os.path.basename(r['workdir'].rstrip('/'))}[{r['seed_index']}]"
           f" | {r['step']} | {r['variant']} | {r['success']:.2f} | "
-          f"{r['same_as_native']:.2f} |")
+          f"{r['same_as_native']:.2f} | {r['return']:.0f} | "
+          f"{r['return_gap']:.0f} |")
 
 
 def main(argv=None):

@@ -250,7 +250,45 @@ def analyze(args):
     _button_report(o, n, so, sn, contacts)
   else:
     _object_report(args, o, n, so, sn)
+  _returns_report(o, n)
   return o, n
+
+
+def _returns_report(o, n):
+  """Where the returns part: each side's return before and after its own
+  first success, the reward rate, gripper opening (obs[3]) and tcp-object
+  distance after it, over the episodes that succeed on both sides."""
+  ro, rn = o["reward"].sum(1), n["reward"].sum(1)
+  print(f"\nreturns: ours {ro.mean():.0f}, native {rn.mean():.0f}; native - "
+        f"ours per episode, median {np.median(rn - ro):.0f} [quartiles "
+        f"{np.percentile(rn - ro, 25):.0f}, {np.percentile(rn - ro, 75):.0f}]")
+  both = np.where((o["success"].max(1) > 0) & (n["success"].max(1) > 0))[0]
+  if not len(both):
+    return
+  rows = {}
+  for side, x in (("ours", o), ("native", n)):
+    first = _first(x["success"])[both]
+    steps = np.arange(x["reward"].shape[1])[None]
+    after = steps >= first[:, None]
+    reward = x["reward"][both]
+    gap = np.linalg.norm(x["tcp"][both] - x["obs"][both, :, 4:7], axis=-1)
+    rows[side] = [np.mean(np.sum(reward * ~after, 1)),
+                  np.mean(np.sum(reward * after, 1)), np.mean(first),
+                  np.sum(reward * after) / after.sum(),
+                  np.sum(x["obs"][both, :, 3] * after) / after.sum(),
+                  1000 * np.sum(gap * after) / after.sum()]
+  print(f"the {len(both)} episodes that succeed on both sides (means):")
+  print("| side | return before success | return from success | first "
+        "success step | reward per step after | gripper obs[3] after | "
+        "tcp - object after (mm) |")
+  print("|---|---|---|---|---|---|---|")
+  for side, v in rows.items():
+    print(f"| {side} | {v[0]:.0f} | {v[1]:.0f} | {v[2]:.0f} | {v[3]:.2f} | "
+          f"{v[4]:.3f} | {v[5]:.1f} |")
+  hand = np.linalg.norm(o["obs"][both, :, :3] - n["obs"][both, :, :3], axis=-1)
+  part = np.where((hand > 0.01).any(1), (hand > 0.01).argmax(1), -1)
+  print(f"hands more than 1 cm apart: in {int((part >= 0).sum())} of "
+        f"{len(both)}, first at step {np.median(part[part >= 0]) if (part >= 0).any() else '-'} (median)")
 
 
 def _object_report(args, o, n, so, sn):
