@@ -280,6 +280,11 @@ def run(cells: list[Cell], root: str, jobs: int = 1, suite: str = "",
     say(f"[{i + 1}/{len(todo)}] {cell.name} done in {minutes:.1f} min")
     return f"trained ({state}, {minutes:.1f} min)"
 
+  if jobs == 1:  # in this thread, the main one: the trainer's SIGINT and
+    # SIGTERM handlers (a checkpoint at the next chunk boundary) need it
+    for i, t in enumerate(todo):
+      outcome[t[0].name] = one(i, *t)
+    return outcome
   with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
     futures = {pool.submit(one, i, *t): t[0].name for i, t in enumerate(todo)}
     for future in concurrent.futures.as_completed(futures):

@@ -181,3 +181,17 @@ def test_each_preference_cell_is_tested_against_pebble_s():
                ("walker_walk", 50, "mrn"):
                stats.welch([9.0, 8.0, 7.0], [1.0, 1.5, 2.5]).p}
   assert p["walker_walk", 50, "mrn"] < 0.01 < p["walker_walk", 100, "mrn"]
+
+
+def test_one_job_trains_in_the_main_thread(tmp_path, monkeypatch):
+  """With --jobs 1 each cell trains in this process's main thread, where
+  the trainer installs its SIGINT/SIGTERM handlers (a checkpoint at the
+  next chunk boundary); from a worker thread a SIGTERM would kill the run
+  with nothing saved."""
+  import threading
+  threads = []
+  monkeypatch.setattr(reproduce, "_run_in_process", lambda cell, workdir:
+                      threads.append(threading.current_thread()))
+  outcome = reproduce.run(reproduce.smoke_cells(), str(tmp_path), jobs=1,
+                          say=lambda message: None)
+  assert len(outcome) == 2 and threads == [threading.main_thread()] * 2
