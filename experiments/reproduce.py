@@ -422,7 +422,12 @@ def main(argv=None) -> int:
     return 0
   os.makedirs(root, exist_ok=True)
   if not args.report_only:
-    outcome = run(cells, root, args.jobs, args.suite)
+    from mrn_jax import train  # pylint: disable=import-outside-toplevel
+    try:
+      outcome = run(cells, root, args.jobs, args.suite)
+    except train.Interrupted as e:  # the cell's checkpoint is written
+      print(f"mrn-reproduce: {e}", file=sys.stderr, flush=True)
+      return 128 + e.signum  # 130 SIGINT, 143 SIGTERM
     for name, what in sorted(outcome.items()):
       print(f"  {name}: {what}")
   print(report(cells, root))

@@ -195,3 +195,21 @@ def test_one_job_trains_in_the_main_thread(tmp_path, monkeypatch):
   outcome = reproduce.run(reproduce.smoke_cells(), str(tmp_path), jobs=1,
                           say=lambda message: None)
   assert len(outcome) == 2 and threads == [threading.main_thread()] * 2
+
+
+def test_a_signal_stops_the_grid_with_the_trainer_s_exit_code(
+    tmp_path, monkeypatch, capsys):
+  """SIGTERM while a cell trains (--jobs 1): the trainer checkpoints and
+  stops; mrn-reproduce says so in one line and exits 143, as mrn-train."""
+  import signal
+  from mrn_jax import train
+
+  def interrupted(cell, workdir):
+    raise train.Interrupted(signal.SIGTERM, 200, workdir + "/checkpoints")
+
+  monkeypatch.setattr(reproduce, "_run_in_process", interrupted)
+  code = reproduce.main(["--suite", "smoke", "--root", str(tmp_path)])
+  assert code == 143
+  err = capsys.readouterr().err.strip().splitlines()
+  assert err[-1].startswith("mrn-reproduce: SIGTERM: stopped at step 200, "
+                            "checkpoint saved in "), err
