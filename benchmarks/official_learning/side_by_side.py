@@ -176,14 +176,6 @@ def markdown(rows: list[dict]) -> str:
   return "\n".join(lines) + "\n"
 
 
-def _common(entry: dict):
-  """(steps every seed has, (seeds, steps) values)."""
-  curves = list(entry["curves"].values())
-  common = sorted(set.intersection(*[set(s.tolist()) for s, _ in curves]))
-  return np.array(common), np.array([[v[list(s).index(c)] for c in common]
-                                     for s, v in curves])
-
-
 def plot_task(task: str, ours: dict, official: dict, path: str) -> None:
   """Ours solid, the official code's dashed, mean ± std, one colour per
   method."""
@@ -197,7 +189,10 @@ def plot_task(task: str, ours: dict, official: dict, path: str) -> None:
       entry = runs.get((task, method))
       if not entry or not entry["curves"]:
         continue
-      steps, values = _common(entry)
+      (steps, values, _), = plot.summarise(  # the steps every seed has
+          [(method, task, seed, s, v)
+           for seed, (s, v) in entry["curves"].items()],
+          metric_of(task)).values()
       if not steps.size:
         continue
       mean, std = values.mean(0), values.std(0)
