@@ -30,6 +30,7 @@ class Algorithm:
   meta: bool = False  # MRN's bilevel step (mrn_jax.meta)
   surf: bool = False  # SURF's semi-supervised, cropped reward training
   rune: bool = False  # RUNE's ensemble-std bonus on the SAC reward
+  rime: bool = False  # RIME's trust filter, label flips and warm start
 
   @property
   def on_policy(self) -> bool:
@@ -43,6 +44,7 @@ ALGORITHMS = {
     "surf": Algorithm(learns_reward=True, surf=True),
     "rune": Algorithm(learns_reward=True, rune=True),
     "mrn": Algorithm(learns_reward=True, meta=True),
+    "rime": Algorithm(learns_reward=True, rime=True),
     "ppo": Algorithm(learns_reward=False, family="ppo"),  # true reward
     "prefppo": Algorithm(learns_reward=True, family="ppo"),
 }
@@ -64,6 +66,17 @@ def algorithm(config) -> Algorithm:
   if row.learns_reward and config.reward.get("surf", False):
     row = dataclasses.replace(row, surf=True)
   return row
+
+
+def rime_warmup_epochs(config) -> int:
+  """RIME's learning-rate warmup in epochs: ``rime.num_warmup_steps``, or
+  for -1 the official int(max_feedback / reward_batch × least_reward_update
+  / 3 + 0.5) (a third of the sessions' least epochs)."""
+  if config.rime.num_warmup_steps >= 0:
+    return config.rime.num_warmup_steps
+  r = config.reward
+  return int(r.max_feedback / r.reward_batch
+             * config.rime.least_reward_update / 3 + 0.5)
 
 
 def replay_capacity(config) -> int:
@@ -294,6 +307,8 @@ def _validate_pbrl(config, task_config) -> None:
   if row.rune:
     _check(config.rune.beta0 >= 0, "rune.beta0", "must be >= 0")
     _check(0 <= config.rune.decay < 1, "rune.decay", "must be in [0, 1)")
+  if row.rime:
+    _validate_rime(config, row)
   if row.meta:
     _positive_int(config, "meta.num_meta_steps")
     n, chunk = config.meta.num_meta_steps, config.log_frequency
@@ -320,3 +335,36 @@ def _validate_surf(config) -> None:
   _check(s.lambda_u >= 0, "surf.lambda_u", "must be >= 0")
   _check(s.unlabelled_capacity >= 0, "surf.unlabelled_capacity",
          "must be >= 0 (0: ten sessions' unlabelled pairs)")
+
+
+def _validate_rime(config, row) -> None:
+  m = config.rime
+  _check(not row.surf, "reward.surf",
+         "RIME's sessions do not combine with SURF's reward training")
+  _check(_is_number(m.threshold_alpha) and m.threshold_alpha >= 0,
+         "rime.threshold_alpha", f"must be a number >= 0, got "
+         f"{m.threshold_alpha!r}")
+  _check(_is_number(m.threshold_beta_min) and m.threshold_beta_min >= 0,
+         "rime.threshold_beta_min", f"must be a number >= 0, got "
+         f"{m.threshold_beta_min!r}")
+  _check(_is_number(m.threshold_beta_init)
+         and m.threshold_beta_init >= m.threshold_beta_min,
+         "rime.threshold_beta_init",
+         f"must be a number >= rime.threshold_beta_min "
+         f"({m.threshold_beta_min}), got {m.threshold_beta_init!r}")
+  _positive_int(config, "rime.beta_decay_epochs")
+  _check(_is_number(m.flipping_tau) and 0 < m.flipping_tau < 1,
+         "rime.flipping_tau", f"must be in (0, 1), got {m.flipping_tau!r}")
+  _check(_is_number(m.stop_accuracy) and 0 <= m.stop_accuracy <= 1,
+         "rime.stop_accuracy", f"must be in [0, 1], got {m.stop_accuracy!r}")
+  for field, low in (("least_reward_update", 0), ("num_warmup_steps", -1),
+                     ("warm_start_updates", 0)):
+    value = m[field]
+    _check(isinstance(value, int) and not isinstance(value, bool)
+           and value >= low, f"rime.{field}",
+           f"must be an int >= {low}, got {value!r}")
+
+
+def _is_number(value) -> bool:
+  return (isinstance(value, (int, float)) and not isinstance(value, bool)
+          and math.isfinite(value))

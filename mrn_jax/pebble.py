@@ -149,3 +149,26 @@ def state_entropy_reward(obs: jax.Array, buffer_obs: jax.Array,
   distance = knn_distance(obs, buffer_obs, count, k=k, chunk_size=chunk_size)
   stats = update_running_stats(stats, distance)
   return distance / stats.std, stats
+
+
+def rime_entropy_reward(distance: jax.Array, stats: RunningMeanStd):
+  """RIME's intrinsic reward for SAC from k-NN distances (B,): the stats
+  take the batch first, then clip((d − μ) / (3σ), −1, 1).
+
+  Returns:
+    (reward (B,), new stats).
+  """
+  stats = update_running_stats(stats, distance)
+  reward = jnp.clip((distance - stats.mean) / (3.0 * stats.std), -1.0, 1.0)
+  return reward, stats
+
+
+def warm_start_target(distance: jax.Array, stats: RunningMeanStd,
+                      low: jax.Array, high: jax.Array) -> jax.Array:
+  """RIME's regression target for the reward model during the phase:
+  ((d − μ)/σ) / max(|low − μ|, |high − μ|)/σ, with [low, high] the range of
+  distances the SAC batches have seen, so the target of a state inside the
+  range lies in [−1, 1] like r̂. σ cancels: (d − μ) / max(|low − μ|,
+  |high − μ|) (floored at 1e-8)."""
+  scale = jnp.maximum(jnp.abs(low - stats.mean), jnp.abs(high - stats.mean))
+  return (distance - stats.mean) / jnp.maximum(scale, 1e-8)

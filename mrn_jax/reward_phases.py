@@ -118,15 +118,17 @@ class RewardPhases:
   Args:
     run: the run's sizes, seeds and placement.
     surf: whether sessions train the reward with SURF (the row's flag).
+    rime: whether sessions train it with RIME's trust filter and label
+      flips (the row's flag; its state is ``PbRLState.reward.rime``).
   """
 
   learns = True
 
-  def __init__(self, run, *, surf: bool):
+  def __init__(self, run, *, surf: bool, rime: bool = False):
     self.run = run
     self.config = config = run.config
     r = config.reward
-    self.surf = surf
+    self.surf, self.rime = surf, rime
     self.optimizer = reward.make_reward_optimizer(r.lr)
     # A person labels in a browser (mrn_jax.human), or a scripted teacher.
     self.waits_for_human = r.teacher == config_lib.HUMAN_TEACHER
@@ -179,6 +181,16 @@ class RewardPhases:
 
   def _reward_trainer(self):
     r = self.config.reward
+    if self.rime:
+      m = self.config.rime
+      return reward.make_rime_trainer(
+          self.optimizer, max_epochs=r.reward_update, batch_size=r.batch_size,
+          min_epochs=m.least_reward_update, stop_accuracy=m.stop_accuracy,
+          alpha=m.threshold_alpha, beta_init=m.threshold_beta_init,
+          beta_min=m.threshold_beta_min,
+          beta_decay_epochs=m.beta_decay_epochs,
+          flipping_tau=m.flipping_tau,
+          warmup_epochs=config_lib.rime_warmup_epochs(self.config))
     return reward.make_reward_trainer(self.optimizer,
                                       max_epochs=r.reward_update,
                                       batch_size=r.batch_size)
@@ -198,11 +210,14 @@ class RewardPhases:
     if self.surf:
       unlabelled = reward.init_preferences(self.unlabelled_capacity(), stored,
                                            t.obs_size, t.action_size)
+    learner = reward.init_reward_learner(
+        key, t.obs_size, t.action_size, n_members=r.ensemble_size,
+        hidden_size=r.hidden_dim, depth=r.hidden_depth,
+        optimizer=self.optimizer)
+    if self.rime:
+      learner = learner.replace(rime=reward.init_rime_state())
     return PbRLState(
-        reward=reward.init_reward_learner(
-            key, t.obs_size, t.action_size, n_members=r.ensemble_size,
-            hidden_size=r.hidden_dim, depth=r.hidden_depth,
-            optimizer=self.optimizer),
+        reward=learner,
         prefs=reward.init_preferences(
             r.dataset_capacity or r.max_feedback, stored, t.obs_size,
             t.action_size),

@@ -9,7 +9,7 @@ from ml_collections import config_dict
 
 def get_config():
   c = config_dict.ConfigDict()
-  c.algo = "sac"  # a row of mrn_jax.config.ALGORITHMS: 'sac' (true reward, the upper bound), 'pebble', 'surf', 'rune', 'mrn'
+  c.algo = "sac"  # a row of mrn_jax.config.ALGORITHMS: 'sac' (true reward, the upper bound), 'pebble', 'surf', 'rune', 'mrn', 'rime'
   c.task = "cheetah_run"  # a name from mrn_jax.envs.list_tasks()
   c.env_overrides = config_dict.ConfigDict()  # fields of the task's default_config() to replace
   c.seed = 0  # PRNG seed of the whole run (of its first seed with num_seeds > 1)
@@ -87,6 +87,17 @@ def get_config():
   c.rune = config_dict.ConfigDict()  # RUNE (algo 'rune'): its paper's and code's values
   c.rune.beta0 = 0.05  # initial weight of the ensemble-std bonus
   c.rune.decay = 1e-5  # beta_t = beta0 · (1 − decay)^t, t the env step
+
+  c.rime = config_dict.ConfigDict()  # RIME (algo 'rime'): its paper's and code's values (DMC; tasks.RIME has Meta-world's)
+  c.rime.threshold_alpha = 0.5  # alpha of the trust threshold -log(x) + alpha·x, x the running max KL of trusted pairs
+  c.rime.threshold_beta_init = 3.0  # beta at epoch 0 of the uncertainty term min(beta_t · running var of KL, 3)
+  c.rime.threshold_beta_min = 1.0  # beta once beta_decay_epochs epochs have run (linear decay from threshold_beta_init)
+  c.rime.beta_decay_epochs = 60  # k: reward-training epochs over which beta decays (60 DMC, 600 Meta-world)
+  c.rime.flipping_tau = 0.001  # pairs with KL > -log(flipping_tau) train on the flipped label for that epoch
+  c.rime.least_reward_update = 15  # a session may stop early only after more than this many epochs (15 DMC, 5 Meta-world)
+  c.rime.stop_accuracy = 0.98  # then it stops once the epoch's training accuracy exceeds this
+  c.rime.num_warmup_steps = -1  # epochs of linear lr warmup from 0; -1: int(max_feedback / reward_batch × least_reward_update / 3 + 0.5)
+  c.rime.warm_start_updates = 5  # reward-model regression steps on the normalised state entropy per SAC update of the unsupervised phase
 
   c.unsup = config_dict.ConfigDict()
   c.unsup.num_unsup_steps = 9000  # PEBBLE state-entropy exploration steps

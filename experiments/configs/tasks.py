@@ -27,6 +27,26 @@ NETWORKS = {"dmc": (1024, 2, 1024), "metaworld": (256, 3, 512)}
 SURF = {"dmc": (100, 1000), "metaworld": (10, 20)}
 
 
+# RIME per family: (beta_decay_epochs k, least_reward_update, reward_update),
+# from RIME's train_RIME.py (k) and run_parallel.sh (the others).
+RIME = {"dmc": (60, 15, 50), "metaworld": (600, 5, 10)}
+
+# RIME's script runs cheetah_run with 2000 unsupervised steps (9000 elsewhere).
+RIME_UNSUP_STEPS = {"cheetah_run": 2000}
+
+
+def rime(config, task: str, cpu_size: bool = False):
+  """Sets RIME's per-family values (:data:`RIME`) for ``task`` and, at the
+  paper size, its unsupervised steps (:data:`RIME_UNSUP_STEPS`; the CPU
+  size's 4 envs need 4 episodes before the first session)."""
+  family = TASKS[task][0]
+  (config.rime.beta_decay_epochs, config.rime.least_reward_update,
+   config.reward.reward_update) = RIME[family]
+  if not cpu_size and task in RIME_UNSUP_STEPS:
+    config.unsup.num_unsup_steps = RIME_UNSUP_STEPS[task]
+  return config
+
+
 def apply(config, task: str):
   """Sets ``config`` to the paper's values for ``task`` and returns it."""
   if task not in TASKS:

@@ -35,7 +35,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mrn_jax import chunks, meta, pebble, replay, reward
+from mrn_jax import chunks, meta, replay, reward
+from mrn_jax.offpolicy import unsup_rewards
 from mrn_jax.reward_phases import NoRewardLearning, PbRLState, RewardPhases
 
 __all__ = ["PbRLState", "PbRLPhases", "TrueReward", "bilevel_sac_step"]
@@ -112,16 +113,22 @@ class PbRLPhases(RewardPhases):
       ``sac_updates(ts, key, use_true_reward, num_updates=None,
       batch_reward=None) -> (ts, metrics)``.
     updates_per_step: SAC updates per iteration of the chunk.
-    surf, rune, meta: the row's flags (SURF's sessions, RUNE's bonus, MRN's
-      bilevel step).
+    surf, rune, meta, rime: the row's flags (SURF's sessions, RUNE's bonus,
+      MRN's bilevel step, RIME's sessions and unsupervised phase).
   """
 
   def __init__(self, run, *, sac, sac_updates, updates_per_step: int,
-               surf: bool, rune: bool, meta: bool):
-    super().__init__(run, surf=surf)
+               surf: bool, rune: bool, meta: bool, rime: bool = False):
+    super().__init__(run, surf=surf, rime=rime)
     self.sac, self.sac_updates = sac, sac_updates
     self.updates_per_step = updates_per_step
     self.rune, self.is_mrn = rune, meta
+    cfg = self.config
+    # The unsupervised phase's reward (and, for RIME, its warm start).
+    self.intrinsic = (unsup_rewards.rime_intrinsic(
+        reward.make_warm_start_update(self.optimizer), k=cfg.unsup.knn_k,
+        batch_size=cfg.batch_size, updates=cfg.rime.warm_start_updates)
+        if rime else unsup_rewards.pebble_intrinsic(k=cfg.unsup.knn_k))
 
   # -- inside the scan -----------------------------------------------------
   def update_reward(self, ts, batch):
@@ -225,30 +232,39 @@ class PbRLPhases(RewardPhases):
     """
     cfg = self.config
 
-    def intrinsic(batch, stats):
-      return pebble.state_entropy_reward(batch.obs, ts.buffer.obs,
-                                         ts.buffer.size, stats,
-                                         k=cfg.unsup.knn_k)
+    def intrinsic(batch, stats, learner, k):
+      return self.intrinsic(ts.buffer, batch, stats, learner, k)
+
+    def learned(batch, stats, learner, k):
+      shapes = jax.eval_shape(intrinsic, batch, stats, learner, k)[3]
+      none = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+      return self.update_reward(ts, batch), stats, learner, none
 
     def one(carry, k):
-      sac_state, stats = carry
+      sac_state, stats, learner = carry
       sample_key, update_key = jax.random.split(k)
       batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
                             cfg.sac.discount)
-      rewards, stats = jax.lax.cond(
-          unsup, intrinsic, lambda b, s: (self.update_reward(ts, b), s),
-          batch, stats)
+      rewards, stats, learner, unsup_metrics = jax.lax.cond(
+          unsup, intrinsic, learned, batch, stats, learner,
+          jax.random.fold_in(k, 1))
       sac_state, metrics = self.sac.update(
           sac_state, batch._replace(reward=rewards), update_key)
-      return (sac_state, stats), {**metrics,
-                                  "training/intrinsic_reward": rewards.mean()}
+      return (sac_state, stats, learner), {
+          **metrics, **unsup_metrics,
+          "training/intrinsic_reward": rewards.mean()}
 
+    # RIME's warm start writes the reward learner; the others leave it out.
+    learner = ts.pbrl.reward if self.rime else None
     keys = jax.random.split(key, self.updates_per_step)
-    (sac_state, stats), metrics = jax.lax.scan(
-        one, (ts.sac, ts.pbrl.entropy_stats), keys)
-    ts = ts.replace(sac=sac_state,
-                    pbrl=ts.pbrl.replace(entropy_stats=stats))
-    present = {"training/intrinsic_reward": unsup.astype(jnp.float32)}
+    (sac_state, stats, learner), metrics = jax.lax.scan(
+        one, (ts.sac, ts.pbrl.entropy_stats, learner), keys)
+    pbrl = ts.pbrl.replace(entropy_stats=stats)
+    if self.rime:
+      pbrl = pbrl.replace(reward=learner)
+    ts = ts.replace(sac=sac_state, pbrl=pbrl)
+    present = {k: unsup.astype(jnp.float32) for k in metrics
+               if k == "training/intrinsic_reward" or k.startswith("rime/")}
     return ts, jax.tree.map(jnp.mean, metrics), present
 
   def _meta_update(self, ts, key):

@@ -36,6 +36,9 @@ from mrn_jax.reward.teachers import Teacher
 from mrn_jax.reward.teachers import TeacherThresholds
 from mrn_jax.reward.teachers import make_teacher
 from mrn_jax.reward.teachers import segment_margin
+from mrn_jax.reward.rime import RimeState
+from mrn_jax.reward.rime import init_rime_state
+from mrn_jax.reward.rime_training import make_rime_trainer
 from mrn_jax.reward.rune import rune_beta
 from mrn_jax.reward.rune import rune_reward
 from mrn_jax.reward.session import make_feedback_session
@@ -45,6 +48,7 @@ from mrn_jax.reward.surf import central
 from mrn_jax.reward.surf import make_surf_trainer
 from mrn_jax.reward.surf import surf_iterations
 from mrn_jax.reward.training import make_reward_trainer
+from mrn_jax.reward.warm_start import make_warm_start_update
 
 __all__ = [
     "EpisodeStore", "SegmentPairs", "add_step", "init_episode_store",
@@ -62,5 +66,7 @@ __all__ = [
     "make_feedback_session", "make_human_session",
     "make_surf_feedback_session",
     "rune_beta", "rune_reward",
+    "RimeState", "init_rime_state", "make_rime_trainer",
+    "make_warm_start_update",
     "central", "make_surf_trainer", "surf_iterations",
 ]

@@ -11,6 +11,8 @@ need no module object: the shapes in ``params`` define the network, and
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax
 import jax
 import jax.numpy as jnp
@@ -27,10 +29,13 @@ class RewardLearnerState:
     params: ensemble parameters, every leaf with leading axis n_members.
     opt_state: state of the optimizer shared by all members (the supervised
       loss and MRN's outer loss both step it).
+    rime: RIME's trust-filter statistics and epoch count
+      (:class:`mrn_jax.reward.rime.RimeState`); None for the other rows.
   """
 
   params: dict
   opt_state: optax.OptState
+  rime: Any = None
 
 
 def init_ensemble(key: jax.Array, obs_size: int, action_size: int, *,

@@ -42,7 +42,7 @@ def _shuffled_prefix(key: jax.Array, count: jax.Array,
   return jnp.argsort(u)
 
 
-def _member_losses(params, obs0, action0, obs1, action1, label, mask):
+def member_losses(params, obs0, action0, obs1, action1, label, mask):
   """Per-member mean loss, correct counts; inputs have a leading member axis.
 
   Args:
@@ -85,7 +85,7 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
   batch_size_max = batch_size
 
   def summed_loss(params, *batch):
-    loss, correct = _member_losses(params, *batch)
+    loss, correct = member_losses(params, *batch)
     return jnp.sum(loss), (loss, correct)
 
   update = gradients.gradient_update(summed_loss, optimizer, has_aux=True)
