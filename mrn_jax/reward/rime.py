@@ -30,7 +30,6 @@ from __future__ import annotations
 import flax
 import jax
 import jax.numpy as jnp
-import optax
 
 from mrn_jax.reward import losses, model
 from mrn_jax.reward.preferences import PreferenceDataset
