@@ -10,7 +10,9 @@ from mrn_jax import config as config_lib
 from mrn_jax import envs
 
 CONFIG_DIR = pathlib.Path(__file__).parents[1] / "experiments" / "configs"
-VARIANTS = ("sac", "pebble", "surf", "rune", "mrn")  # ppo: tests/test_ppo.py
+VARIANTS = ("sac", "pebble", "surf", "rune", "mrn", "rime")
+ON_POLICY = ("ppo", "prefppo")  # tests/test_ppo.py, tests/test_prefppo.py
+NOT_VARIANTS = ("__init__", "default", "tasks")  # shared by the variants
 
 
 def _load(variant, arg):
@@ -25,6 +27,14 @@ def test_config_loads_and_validates(variant, arg):
   assert config.algo == variant
   assert config.task in envs.list_tasks(), config.task  # every task exists
   config_lib.validate(config)
+
+
+def test_every_config_file_is_a_tested_variant():
+  """A new ``experiments/configs/<algo>.py`` must join :data:`VARIANTS` (or
+  the on-policy ones), so the test above loads it for every task."""
+  files = {p.stem for p in CONFIG_DIR.glob("*.py")} - set(NOT_VARIANTS)
+  assert files == set(VARIANTS) | set(ON_POLICY), files
+  assert set(VARIANTS) | set(ON_POLICY) == set(config_lib.ALGOS)
 
 
 def test_a_missing_task_family_module_is_an_error(monkeypatch):
@@ -75,9 +85,20 @@ def test_every_field_is_commented():
     ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
     ("sac.matmul_dtype", "float16", "config.sac.matmul_dtype: unknown dtype"),
     ("checkpoints_kept", 0, "config.checkpoints_kept: 0 must be a whole"),
+    ("rime.flipping_tau", 1.0, "config.rime.flipping_tau: must be in"),
+    ("rime.threshold_beta_init", 0.5, "config.rime.threshold_beta_init: "
+     "must be a number >= rime.threshold_beta_min"),
+    ("rime.threshold_alpha", -1.0, "config.rime.threshold_alpha: must be"),
+    ("rime.beta_decay_epochs", 0, "config.rime.beta_decay_epochs: must be a"),
+    ("rime.stop_accuracy", 1.5, "config.rime.stop_accuracy: must be in"),
+    ("rime.num_warmup_steps", -2, "config.rime.num_warmup_steps: must be an"),
+    ("rime.least_reward_update", -1, "config.rime.least_reward_update: must"),
+    ("rime.warm_start_updates", -1, "config.rime.warm_start_updates: must"),
 ])
 def test_bad_values_name_the_field(field, value, match):
-  config = _load("surf" if field.startswith("surf.") else "mrn", "tiny")
+  variant = field.split(".")[0] if field.startswith(("surf.", "rime.")) else (
+      "mrn")
+  config = _load(variant, "tiny")
   section = config
   *parents, leaf = field.split(".")
   for p in parents:
@@ -124,10 +145,16 @@ def test_surf_field_checks_apply_to_mrn_with_reward_surf():
 
 def test_algorithm_table_rows():
   rows = {name: config_lib.algorithm(_load(name, "tiny"))
-          for name in ("sac", "pebble", "surf", "rune", "mrn")}
+          for name in ("sac", "pebble", "surf", "rune", "mrn", "rime")}
   assert not rows["sac"].learns_reward and rows["pebble"].learns_reward
   assert rows["surf"].surf and not rows["surf"].meta
   assert rows["rune"].rune and rows["mrn"].meta
+  assert rows["rime"].rime and rows["rime"].learns_reward
+  assert not any(rows[n].rime for n in ("sac", "pebble", "surf", "rune", "mrn"))
+  config = _load("rime", "tiny")
+  config.reward.surf = True
+  with pytest.raises(config_lib.ConfigError, match="config.reward.surf: RIME"):
+    config_lib.validate(config)
   config = _load("mrn", "tiny")
   config.reward.surf = True
   assert config_lib.algorithm(config).surf and config_lib.algorithm(config).meta
@@ -141,3 +168,28 @@ def test_algorithm_table_rows():
   assert (walker_cpu.surf.reward_update, walker_cpu.surf.mu) == (100, 1)
   assert (hammer_cpu.surf.reward_update, hammer_cpu.surf.mu) == (20, 1)
   assert walker_cpu.surf.inv_label_ratio == 100
+
+
+def test_rime_values():
+  """RIME's run_parallel.sh and train_RIME.py: α 0.5, β 3 → 1 over k = 60
+  (DMC) or 600 (Meta-world) epochs, τ 0.001, least_reward_update 15 or 5,
+  reward_update 50 or 10, 2000 unsupervised steps on cheetah_run, warmup
+  int(sessions × least_reward_update / 3 + 0.5) epochs."""
+  walker = _load("rime", "walker_walk")
+  m = walker.rime
+  assert (m.threshold_alpha, m.threshold_beta_init, m.threshold_beta_min,
+          m.flipping_tau, m.beta_decay_epochs, m.least_reward_update) == (
+              0.5, 3.0, 1.0, 0.001, 60, 15)
+  assert (m.stop_accuracy, m.warm_start_updates) == (0.98, 5)
+  assert walker.reward.reward_update == 50
+  assert walker.unsup.num_unsup_steps == 9000
+  assert config_lib.rime_warmup_epochs(walker) == 50  # 10 sessions × 15 / 3
+  assert _load("rime", "cheetah_run").unsup.num_unsup_steps == 2000
+  assert _load("rime", "cheetah_run_cpu").unsup.num_unsup_steps == 9000
+  hammer = _load("rime", "hammer")
+  assert (hammer.rime.beta_decay_epochs, hammer.rime.least_reward_update,
+          hammer.reward.reward_update) == (600, 5, 10)
+  assert config_lib.rime_warmup_epochs(hammer) == 333  # 200 × 5 / 3
+  assert config_lib.rime_warmup_epochs(_load("rime", "hammer_cpu")) == 17
+  walker.rime.num_warmup_steps = 7
+  assert config_lib.rime_warmup_epochs(walker) == 7

@@ -4,6 +4,7 @@ session's training set and warmup, the warm start's target and loss."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from mrn_jax import pebble, reward
@@ -140,8 +141,9 @@ def test_an_epoch_trains_on_trusted_pairs_and_flipped_labels_only():
   """With max KL 1 and var 0.5 (β 3) the threshold is 2: pairs 0–3 are
   trusted (3 with its own, wrong, label), 5–6 flipped, 4 left out. One
   epoch in one minibatch equals B-Pref's epoch on pairs 0–3 plus 5–6 with
-  their labels flipped."""
-  optimizer = reward.make_reward_optimizer(1e-2)
+  their labels flipped. Plain SGD, so the step is the loss's gradient (a
+  first Adam step is lr · sign(gradient), blind to most of the loss)."""
+  optimizer = optax.sgd(0.5)
   kl = expected_kl(VALUES, LABELS)
   assert (kl[:4] < 2.0).all() and 2.0 < kl[4] < 6.9 and (kl[5:] > 6.91).all()
   start = rime.init_rime_state().replace(kl=stats(var=0.5, max_=1.0,

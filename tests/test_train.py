@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments.configs import mrn, pebble, rune, sac, surf
+from experiments.configs import mrn, pebble, rime, rune, sac, surf
 from mrn_jax import checkpoint, reward, train
 from mrn_jax.envs import probe
 from mrn_jax.rl.sac import Transition
@@ -169,8 +169,10 @@ def test_k_center_selection_in_the_trainer(tmp_path):
     assert _distinct_pairs(ts.pbrl.prefs, 10) == 10, feed_type
 
 
-@pytest.mark.parametrize("module", [surf, rune], ids=["surf", "rune"])
-def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module):
+@pytest.mark.parametrize("module", [surf, rune, rime],
+                         ids=["surf", "rune", "rime"])
+def test_surf_rune_and_rime_runs_spend_exactly_their_label_budget(tmp_path,
+                                                                  module):
   # The probe config, 600 steps: 20 labels in 4 sessions of 5 (200..500).
   config = _probe(module, num_train_steps=600)
   final = train.train(config, str(tmp_path))
@@ -180,6 +182,20 @@ def test_surf_and_rune_runs_spend_exactly_their_label_budget(tmp_path, module):
   assert final["pbrl/labelled_pairs"] == 20
   assert final["pbrl/num_sessions"] == 4
   pbrl, buffer = state.pbrl, state.buffer
+  if config.algo == "rime":
+    # The warm start ran in the unsupervised chunk (100–200) only; every
+    # session's epochs were counted (at most reward_update = 5 each), and
+    # the KL statistics took trusted pairs.
+    warm = [_value(r, "rime/warm_start_loss") for r in rows[1:4]]
+    assert warm[0] is None and warm[1] > 0 and warm[2] is None, warm
+    sessions = [_value(r, "pbrl/epochs") for r in rows]
+    assert int(pbrl.reward.rime.epochs) == sum(n for n in sessions if n)
+    assert 4 <= int(pbrl.reward.rime.epochs) <= 20
+    assert float(pbrl.reward.rime.kl.count) > 0
+    low, high = pbrl.reward.rime.entropy_min, pbrl.reward.rime.entropy_max
+    assert 0 <= float(low) < float(high) < np.inf
+    assert any(_value(r, "pbrl/trusted") for r in rows)
+    return
   if config.algo == "rune":
     assert pbrl.unlabelled is None
     # The buffer holds the plain learned reward: RUNE's bonus is added at
