@@ -8,7 +8,7 @@ algorithm's family, and hand it to the host loop.
 
 The families are the rows' ``family`` column of
 :data:`mrn_jax.config.ALGORITHMS`: ``offpolicy`` (SAC, PEBBLE, SURF, RUNE,
-MRN; :mod:`mrn_jax.offpolicy`) and ``ppo`` (PPO, PrefPPO;
+MRN, RIME; :mod:`mrn_jax.offpolicy`) and ``ppo`` (PPO, PrefPPO;
 :mod:`mrn_jax.ppo`). Nothing below this module imports a family's trainer.
 """
 

@@ -1,4 +1,5 @@
-"""The preference-learning phases of the SAC trainer: PEBBLE, SURF, RUNE, MRN.
+"""The preference-learning phases of the SAC trainer: PEBBLE, SURF, RUNE, MRN,
+RIME.
 
 Composes the reward learning phases (:mod:`mrn_jax.reward_phases`, shared with
 PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
@@ -7,8 +8,11 @@ PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
 PEBBLE is a flag of its row of ``mrn_jax.config.ALGORITHMS``, which the
 trainer passes in: SURF's sessions (60-step segments, unlabelled pairs,
 pseudo-labels, cropping), RUNE's bonus on the reward the SAC update sees,
-MRN's bilevel step. :class:`TrueReward` stands in for a row that learns no
-reward. Schedule (the official scripts'):
+MRN's bilevel step, RIME's sessions (:mod:`mrn_jax.reward.rime`) and its
+unsupervised phase (:mod:`mrn_jax.offpolicy.unsup_rewards`: its own
+normalisation of the state entropy and the reward model's warm start on
+it). :class:`TrueReward` stands in for a row that learns no reward.
+Schedule (the official scripts'):
 
 * steps < ``num_seed_steps``: random actions; updates once more than
   ``num_seed_steps`` transitions are stored;
