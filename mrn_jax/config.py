@@ -31,6 +31,7 @@ class Algorithm:
   surf: bool = False  # SURF's semi-supervised, cropped reward training
   rune: bool = False  # RUNE's ensemble-std bonus on the SAC reward
   rime: bool = False  # RIME's trust filter, label flips and warm start
+  qpa: bool = False  # QPA's policy-aligned queries and hybrid replay
 
   @property
   def on_policy(self) -> bool:
@@ -45,6 +46,7 @@ ALGORITHMS = {
     "rune": Algorithm(learns_reward=True, rune=True),
     "mrn": Algorithm(learns_reward=True, meta=True),
     "rime": Algorithm(learns_reward=True, rime=True),
+    "qpa": Algorithm(learns_reward=True, qpa=True),
     "ppo": Algorithm(learns_reward=False, family="ppo"),  # true reward
     "prefppo": Algorithm(learns_reward=True, family="ppo"),
 }
@@ -309,6 +311,8 @@ def _validate_pbrl(config, task_config) -> None:
     _check(0 <= config.rune.decay < 1, "rune.decay", "must be in [0, 1)")
   if row.rime:
     _validate_rime(config, row)
+  if row.qpa:
+    _validate_qpa(config)
   if row.meta:
     _positive_int(config, "meta.num_meta_steps")
     n, chunk = config.meta.num_meta_steps, config.log_frequency
@@ -363,6 +367,20 @@ def _validate_rime(config, row) -> None:
     _check(isinstance(value, int) and not isinstance(value, bool)
            and value >= low, f"rime.{field}",
            f"must be an int >= {low}, got {value!r}")
+
+
+def _validate_qpa(config) -> None:
+  q = config.qpa
+  _check(not algorithm(config).surf, "reward.surf",
+         "QPA's sessions do not combine with SURF's reward training")
+  _positive_int(config, "qpa.num_recent_episodes")
+  _check(q.num_recent_episodes <= config.reward.num_episodes,
+         "qpa.num_recent_episodes",
+         f"{q.num_recent_episodes} is more than the episode store keeps "
+         f"(reward.num_episodes = {config.reward.num_episodes})")
+  _check(_is_number(q.recent_fraction) and 0 <= q.recent_fraction <= 1,
+         "qpa.recent_fraction",
+         f"must be a number in [0, 1], got {q.recent_fraction!r}")
 
 
 def _is_number(value) -> bool:

@@ -120,11 +120,14 @@ class RewardPhases:
     surf: whether sessions train the reward with SURF (the row's flag).
     rime: whether sessions train it with RIME's trust filter and label
       flips (the row's flag; its state is ``PbRLState.reward.rime``).
+    qpa: whether queries come from the latest ``qpa.num_recent_episodes``
+      episodes only (QPA's policy-aligned queries, the row's flag).
   """
 
   learns = True
 
-  def __init__(self, run, *, surf: bool, rime: bool = False):
+  def __init__(self, run, *, surf: bool, rime: bool = False,
+               qpa: bool = False):
     self.run = run
     self.config = config = run.config
     r = config.reward
@@ -139,6 +142,8 @@ class RewardPhases:
         r.teacher)
     # Extra steps stored on each side of a segment (SURF's window).
     self.window = config.surf.window if surf else 0
+    # QPA: the episodes queries may come from (None: the whole store).
+    num_recent = config.qpa.num_recent_episodes if qpa else None
     if surf:
       s = config.surf
       self.session = reward.make_surf_feedback_session(
@@ -154,7 +159,7 @@ class RewardPhases:
       select, self.human_update = reward.make_human_session(
           self._reward_trainer(), feed_type=r.feed_type,
           num_queries=r.reward_batch, segment_length=r.segment_length,
-          large_batch=r.large_batch)
+          large_batch=r.large_batch, num_recent=num_recent)
       self.human_select = jax.jit(select)
       self.human_feedback = jax.jit(run.placement.wrap(
           self._human_feedback), donate_argnums=0)
@@ -162,7 +167,7 @@ class RewardPhases:
       self.session = reward.make_feedback_session(
           self.teacher, self._reward_trainer(), feed_type=r.feed_type,
           num_queries=r.reward_batch, segment_length=r.segment_length,
-          large_batch=r.large_batch)
+          large_batch=r.large_batch, num_recent=num_recent)
     self.unsup_end = config.num_seed_steps + config.unsup.num_unsup_steps
     feedback = self._feedback
     if run.num_seeds > 1:

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments.configs import mrn, pebble, rime, rune, sac, surf
+from experiments.configs import mrn, pebble, qpa, rime, rune, sac, surf
 from mrn_jax import checkpoint, reward, train
 from mrn_jax.envs import probe
 from mrn_jax.rl.sac import Transition
@@ -169,12 +169,28 @@ def test_k_center_selection_in_the_trainer(tmp_path):
     assert _distinct_pairs(ts.pbrl.prefs, 10) == 10, feed_type
 
 
-@pytest.mark.parametrize("module", [surf, rune, rime],
-                         ids=["surf", "rune", "rime"])
-def test_surf_rune_and_rime_runs_spend_exactly_their_label_budget(tmp_path,
-                                                                  module):
+def _episodes_holding(store, segments):
+  """For each segment (H, obs_size), the store slots whose episode holds it
+  as a window of consecutive steps."""
+  obs = np.asarray(store.obs)
+  length = segments.shape[1]
+  found = []
+  for segment in np.asarray(segments):
+    found.append({slot for slot in range(obs.shape[0])
+                  for t in range(obs.shape[1] - length + 1)
+                  if np.array_equal(obs[slot, t:t + length], segment)})
+  return found
+
+
+@pytest.mark.parametrize("module", [surf, rune, rime, qpa],
+                         ids=["surf", "rune", "rime", "qpa"])
+def test_surf_rune_rime_and_qpa_runs_spend_exactly_their_label_budget(
+    tmp_path, module):
   # The probe config, 600 steps: 20 labels in 4 sessions of 5 (200..500).
-  config = _probe(module, num_train_steps=600)
+  # QPA's window: the latest 2 of the probe's 50-step episodes.
+  config = _probe(module, num_train_steps=600,
+                  **({"qpa.num_recent_episodes": 2}
+                     if module is qpa else {}))
   final = train.train(config, str(tmp_path))
   state = _final_state(config, str(tmp_path))
   rows = _rows(str(tmp_path))
@@ -195,6 +211,15 @@ def test_surf_rune_and_rime_runs_spend_exactly_their_label_budget(tmp_path,
     low, high = pbrl.reward.rime.entropy_min, pbrl.reward.rime.entropy_max
     assert 0 <= float(low) < float(high) < np.inf
     assert any(_value(r, "pbrl/trusted") for r in rows)
+    return
+  if config.algo == "qpa":
+    # One env, 50-step episodes: episode k sits in slot k. The last session
+    # (step 500, episodes 0–9 done) drew its 5 pairs from episodes 8 and 9.
+    assert reward.ensemble_size(pbrl.reward.params) == 1
+    last = slice(15, 20)
+    for segments in (pbrl.prefs.obs0[last], pbrl.prefs.obs1[last]):
+      for slots in _episodes_holding(pbrl.episodes, segments):
+        assert slots and slots <= {8, 9}, slots
     return
   if config.algo == "rune":
     assert pbrl.unlabelled is None

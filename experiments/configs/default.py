@@ -9,7 +9,7 @@ from ml_collections import config_dict
 
 def get_config():
   c = config_dict.ConfigDict()
-  c.algo = "sac"  # a row of mrn_jax.config.ALGORITHMS: 'sac' (true reward, the upper bound), 'pebble', 'surf', 'rune', 'mrn', 'rime'
+  c.algo = "sac"  # a row of mrn_jax.config.ALGORITHMS: 'sac' (true reward, the upper bound), 'pebble', 'surf', 'rune', 'mrn', 'rime', 'qpa'
   c.task = "cheetah_run"  # a name from mrn_jax.envs.list_tasks()
   c.env_overrides = config_dict.ConfigDict()  # fields of the task's default_config() to replace
   c.seed = 0  # PRNG seed of the whole run (of its first seed with num_seeds > 1)
@@ -98,6 +98,10 @@ def get_config():
   c.rime.stop_accuracy = 0.98  # then it stops once the epoch's training accuracy exceeds this
   c.rime.num_warmup_steps = -1  # epochs of linear lr warmup from 0; -1: int(max_feedback / reward_batch × least_reward_update / 3 + 0.5)
   c.rime.warm_start_updates = 5  # reward-model regression steps on the normalised state entropy per SAC update of the unsupervised phase
+
+  c.qpa = config_dict.ConfigDict()  # QPA (algo 'qpa'): its code's values (DMC; tasks.QPA has the per-task ones)
+  c.qpa.num_recent_episodes = 10  # N: queries, and the recent part of SAC batches, come from the latest N episodes (≤ reward.num_episodes)
+  c.qpa.recent_fraction = 0.5  # omega: share of each SAC batch from the latest N × episode_length transitions while labels remain
 
   c.unsup = config_dict.ConfigDict()
   c.unsup.num_unsup_steps = 9000  # PEBBLE state-entropy exploration steps

@@ -35,6 +35,42 @@ RIME = {"dmc": (60, 15, 50), "metaworld": (600, 5, 10)}
 RIME_UNSUP_STEPS = {"cheetah_run": 2000}
 
 
+# QPA per task, from QPA's run_QPA.sh: (N = max_reward_buffer_size, SAC lr,
+# num_train_steps, max_feedback, reward_batch, num_interact, reward_update).
+# Its DMC reward_update (2000) counts passes over the labelled pairs per
+# session; here it caps the epochs of PEBBLE's early-stopped session. The
+# tasks its script leaves out keep the PEBBLE values and take N = 10 (DMC)
+# or 30 (Meta-world, the script's drawer-open value).
+QPA = {
+    "walker_walk": (10, 5e-4, 500_000, 100, 10, 20_000, 2000),
+    "cheetah_run": (10, 5e-4, 1_000_000, 100, 10, 20_000, 2000),
+    "quadruped_walk": (10, 1e-4, 1_000_000, 1000, 100, 30_000, 2000),
+    "drawer-open": (30, 1e-4, 1_000_000, 3000, 30, 5000, 200),
+    "door-open": (60, 1e-4, 1_000_000, 3000, 30, 5000, 200),
+}
+QPA_DEFAULT_N = {"dmc": 10, "metaworld": 30}
+
+
+def qpa(config, task: str, cpu_size: bool = False):
+  """Sets QPA's N for ``task`` (:data:`QPA` or :data:`QPA_DEFAULT_N`) and,
+  at the paper size, the rest of its :data:`QPA` row (the CPU size keeps
+  its budget and schedule)."""
+  row = QPA.get(task)
+  if row is None:
+    config.qpa.num_recent_episodes = QPA_DEFAULT_N[TASKS[task][0]]
+    return config
+  config.qpa.num_recent_episodes = row[0]
+  if not cpu_size:
+    lr, steps, max_feedback, reward_batch, num_interact, reward_update = row[1:]
+    config.sac.actor_lr = config.sac.critic_lr = lr
+    config.num_train_steps = steps
+    config.reward.max_feedback = max_feedback
+    config.reward.reward_batch = reward_batch
+    config.reward.num_interact = num_interact
+    config.reward.reward_update = reward_update
+  return config
+
+
 def rime(config, task: str, cpu_size: bool = False):
   """Sets RIME's per-family values (:data:`RIME`) for ``task`` and, at the
   paper size, its unsupervised steps (:data:`RIME_UNSUP_STEPS`; the CPU

@@ -1,5 +1,5 @@
 """The preference-learning phases of the SAC trainer: PEBBLE, SURF, RUNE, MRN,
-RIME.
+RIME, QPA.
 
 Composes the reward learning phases (:mod:`mrn_jax.reward_phases`, shared with
 PrefPPO: state, sessions, label budget, seeds), PEBBLE's state entropy
@@ -11,7 +11,9 @@ pseudo-labels, cropping), RUNE's bonus on the reward the SAC update sees,
 MRN's bilevel step, RIME's sessions (:mod:`mrn_jax.reward.rime`) and its
 unsupervised phase (:mod:`mrn_jax.offpolicy.unsup_rewards`: its own
 normalisation of the state entropy and the reward model's warm start on
-it). :class:`TrueReward` stands in for a row that learns no reward.
+it), QPA's policy-aligned queries and hybrid replay
+(:mod:`mrn_jax.hybrid_replay`). :class:`TrueReward` stands in for a row
+that learns no reward.
 Schedule (the official scripts'):
 
 * steps < ``num_seed_steps``: random actions; updates once more than
@@ -24,7 +26,9 @@ Schedule (the official scripts'):
   relabel;
 * every step: SAC on the buffer's (learned) reward (RUNE: plus β_t times
   the ensemble's std of r̂ on the batch, at sampling time; the buffer keeps
-  the plain r̂); for MRN, at every multiple of ``num_meta_steps`` after
+  the plain r̂; QPA: after the first session while labels remain, a share
+  ``qpa.recent_fraction`` of each batch from the latest
+  ``qpa.num_recent_episodes`` episodes' transitions); for MRN, at every multiple of ``num_meta_steps`` after
   the first session while labels remain, the bilevel step instead (after
   that step's session, if any, on its labels): pseudo-step → outer Adam step
   of ψ → real critic/actor/α update with the new reward → relabel.
@@ -39,7 +43,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mrn_jax import chunks, meta, replay, reward
+from mrn_jax import chunks, hybrid_replay, meta, replay, reward
 from mrn_jax.offpolicy import unsup_rewards
 from mrn_jax.reward_phases import NoRewardLearning, PbRLState, RewardPhases
 
@@ -117,13 +121,16 @@ class PbRLPhases(RewardPhases):
       ``sac_updates(ts, key, use_true_reward, num_updates=None,
       batch_reward=None) -> (ts, metrics)``.
     updates_per_step: SAC updates per iteration of the chunk.
-    surf, rune, meta, rime: the row's flags (SURF's sessions, RUNE's bonus,
-      MRN's bilevel step, RIME's sessions and unsupervised phase).
+    surf, rune, meta, rime, qpa: the row's flags (SURF's sessions, RUNE's
+      bonus, MRN's bilevel step, RIME's sessions and unsupervised phase,
+      QPA's policy-aligned queries and hybrid replay).
   """
 
   def __init__(self, run, *, sac, sac_updates, updates_per_step: int,
-               surf: bool, rune: bool, meta: bool, rime: bool = False):
-    super().__init__(run, surf=surf, rime=rime)
+               surf: bool, rune: bool, meta: bool, rime: bool = False,
+               qpa: bool = False):
+    super().__init__(run, surf=surf, rime=rime, qpa=qpa)
+    self.qpa = qpa
     self.sac, self.sac_updates = sac, sac_updates
     self.updates_per_step = updates_per_step
     self.rune, self.is_mrn = rune, meta
@@ -247,8 +254,7 @@ class PbRLPhases(RewardPhases):
     def one(carry, k):
       sac_state, stats, learner = carry
       sample_key, update_key = jax.random.split(k)
-      batch = replay.sample(ts.buffer, sample_key, cfg.batch_size,
-                            cfg.sac.discount)
+      batch = self._sample(ts, sample_key, unsup)
       rewards, stats, learner, unsup_metrics = jax.lax.cond(
           unsup, intrinsic, learned, batch, stats, learner,
           jax.random.fold_in(k, 1))
@@ -270,6 +276,22 @@ class PbRLPhases(RewardPhases):
     present = {k: unsup.astype(jnp.float32) for k in metrics
                if k == "training/intrinsic_reward" or k.startswith("rime/")}
     return ts, jax.tree.map(jnp.mean, metrics), present
+
+  def _sample(self, ts, key, unsup):
+    """A SAC batch: uniform, or for QPA after the first session while the
+    seed has labels left (and not in the unsupervised phase, ``unsup``) a
+    hybrid one (:mod:`mrn_jax.hybrid_replay`) whose recent window is the
+    latest ``qpa.num_recent_episodes`` × episode length transitions."""
+    cfg = self.config
+    if not self.qpa:
+      return replay.sample(ts.buffer, key, cfg.batch_size, cfg.sac.discount)
+    spent = ts.pbrl.total_feedback
+    active = ~unsup & (spent < cfg.reward.max_feedback)
+    return hybrid_replay.sample(
+        ts.buffer, key, cfg.batch_size, cfg.sac.discount,
+        recent_fraction=cfg.qpa.recent_fraction,
+        window=cfg.qpa.num_recent_episodes * self.run.episode_length,
+        active=active)
 
   def _meta_update(self, ts, key):
     """MRN's bilevel step in place of the first of this iteration's

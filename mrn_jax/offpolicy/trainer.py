@@ -104,7 +104,7 @@ class Trainer(RunSetup):
       self.reward_phases = reward_hooks.PbRLPhases(
           self.shape, sac=self.sac, sac_updates=self.sac_updates,
           updates_per_step=self.updates_per_step, surf=row.surf,
-          rune=row.rune, meta=row.meta, rime=row.rime)
+          rune=row.rune, meta=row.meta, rime=row.rime, qpa=row.qpa)
     else:
       self.reward_phases = reward_hooks.TrueReward(self.shape,
                                           sac_updates=self.sac_updates)

@@ -156,11 +156,13 @@ def recent_mean_return(store: EpisodeStore, n: int = 10) -> jax.Array:
 
 
 def sample_segments(store: EpisodeStore, key: jax.Array, n: int,
-                    segment_length: int):
+                    segment_length: int, num_recent: int | None = None):
   """``n`` random windows of ``segment_length`` steps from stored episodes.
 
-  Episode and start are drawn uniformly and independently per segment.
-  Requires ``store.num_stored ≥ 1`` (otherwise the windows are empty slots).
+  Episode and start are drawn uniformly and independently per segment, the
+  episode among the latest ``min(num_recent, num_stored)`` (all stored ones
+  for ``num_recent`` None). Requires ``store.num_stored ≥ 1`` (otherwise the
+  windows are empty slots).
 
   Returns:
     (obs (n, H, d), action (n, H, a), reward (n, H), render_state (n, H, k)
@@ -170,7 +172,9 @@ def sample_segments(store: EpisodeStore, key: jax.Array, n: int,
     raise ValueError(f"segment_length {segment_length} > episode length "
                      f"{store.episode_length}")
   ep_key, start_key = jax.random.split(key)
-  age = jax.random.randint(ep_key, (n,), 0, jnp.maximum(store.num_stored, 1))
+  eligible = store.num_stored if num_recent is None else jnp.minimum(
+      store.num_stored, num_recent)
+  age = jax.random.randint(ep_key, (n,), 0, jnp.maximum(eligible, 1))
   episode = _recent_slots(store, age)
   start = jax.random.randint(start_key, (n,), 0,
                              store.episode_length - segment_length + 1)
@@ -181,13 +185,17 @@ def sample_segments(store: EpisodeStore, key: jax.Array, n: int,
 
 
 def sample_segment_pairs(store: EpisodeStore, key: jax.Array, n: int,
-                         segment_length: int) -> SegmentPairs:
-  """``n`` pairs of independent random windows (B-Pref ``get_queries``)."""
+                         segment_length: int,
+                         num_recent: int | None = None) -> SegmentPairs:
+  """``n`` pairs of independent random windows (B-Pref ``get_queries``),
+  from the latest ``num_recent`` episodes (None: all stored)."""
   key0, key1 = jax.random.split(key)
   obs0, action0, reward0, render0 = sample_segments(store, key0, n,
-                                                     segment_length)
+                                                     segment_length,
+                                                     num_recent)
   obs1, action1, reward1, render1 = sample_segments(store, key1, n,
-                                                     segment_length)
+                                                     segment_length,
+                                                     num_recent)
   return SegmentPairs(obs0=obs0, action0=action0, reward0=reward0,
                       obs1=obs1, action1=action1, reward1=reward1,
                       render_state0=render0, render_state1=render1)

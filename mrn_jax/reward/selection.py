@@ -145,7 +145,8 @@ def select_k_center(params: dict, candidates: SegmentPairs,
 def select_queries(store: EpisodeStore, key: jax.Array, params: dict, *,
                    feed_type: int, num_queries: int, segment_length: int = 50,
                    large_batch: int = 10,
-                   labelled: PreferenceDataset | None = None) -> SegmentPairs:
+                   labelled: PreferenceDataset | None = None,
+                   num_recent: int | None = None) -> SegmentPairs:
   """Draws the queries of one feedback session from the episode store.
 
   Args:
@@ -157,15 +158,18 @@ def select_queries(store: EpisodeStore, key: jax.Array, params: dict, *,
     segment_length: H (50).
     large_batch: candidate multiplier (10).
     labelled: the labelled pairs (feed types 3–5 need them).
+    num_recent: candidates come from the latest ``num_recent`` episodes
+      (QPA's window, :mod:`mrn_jax.reward.qpa`); None: all stored.
 
   Returns:
     ``num_queries`` segment pairs with their true rewards.
   """
   feed_type = validate_feed_type(feed_type)
   if feed_type == 0:
-    return sample_segment_pairs(store, key, num_queries, segment_length)
+    return sample_segment_pairs(store, key, num_queries, segment_length,
+                                num_recent)
   candidates = sample_segment_pairs(store, key, num_queries * large_batch,
-                                    segment_length)
+                                    segment_length, num_recent)
   if feed_type >= 3:
     if labelled is None:
       raise ValueError(f"feed_type {feed_type} ({FEED_TYPES[feed_type]}) "

@@ -19,7 +19,8 @@ from mrn_jax.reward.training import RewardTrainer
 def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
                           *, feed_type: int, num_queries: int,
                           segment_length: int = 50, large_batch: int = 10,
-                          margin_episodes: int = 10):
+                          margin_episodes: int = 10,
+                          num_recent: int | None = None):
   """Builds ``session(reward_state, prefs, store, key, first)``.
 
   Args:
@@ -30,6 +31,9 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
     segment_length: H (50).
     large_batch: candidate multiplier (10).
     margin_episodes: episodes averaged for the teacher margin (10).
+    num_recent: queries come from the latest ``num_recent`` episodes only
+      (QPA's policy-aligned window, :mod:`mrn_jax.reward.qpa`); None: from
+      every stored episode.
 
   Returns:
     ``session(reward_state, prefs, store, key, first, budget_left) ->
@@ -50,7 +54,7 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
         teacher, store, select_key, teacher_key, reward_state.params, first,
         prefs, budget_left, feed_type=feed_type, num_queries=num_queries,
         segment_length=segment_length, window=0, large_batch=large_batch,
-        margin_episodes=margin_episodes)
+        margin_episodes=margin_episodes, num_recent=num_recent)
     return _append_and_train(trainer, reward_state, prefs, pairs, label,
                              valid, train_key, margin)
 
@@ -59,7 +63,8 @@ def make_feedback_session(teacher: teachers.Teacher, trainer: RewardTrainer,
 
 def make_human_session(trainer: RewardTrainer, *, feed_type: int,
                         num_queries: int, segment_length: int = 50,
-                        large_batch: int = 10):
+                        large_batch: int = 10,
+                        num_recent: int | None = None):
   """:func:`make_feedback_session` cut where a person labels: the selection
   and the training, each pure and jittable, with the labels in between
   from the host. With the same key they select and train as the scripted
@@ -76,7 +81,8 @@ def make_human_session(trainer: RewardTrainer, *, feed_type: int,
   def select(reward_state, prefs, store, key, first=False):
     select_key, _, _ = jax.random.split(key, 3)
     return _select(store, select_key, reward_state.params, first, feed_type,
-                   num_queries, segment_length, large_batch, prefs)
+                   num_queries, segment_length, large_batch, prefs,
+                   num_recent)
 
   def update(reward_state, prefs, pairs, label, valid, key):
     _, _, train_key = jax.random.split(key, 3)
@@ -99,13 +105,15 @@ def _append_and_train(trainer, reward_state, prefs, pairs, label, valid,
 
 def _labelled_queries(teacher, store, select_key, teacher_key, params, first,
                       labelled, budget_left, *, feed_type, num_queries,
-                      segment_length, window, large_batch, margin_episodes):
+                      segment_length, window, large_batch, margin_episodes,
+                      num_recent=None):
   """Selects the session's pairs of ``segment_length + 2·window`` steps and
   has the teacher label their central ``segment_length`` steps (thresholds
   from the last ``margin_episodes`` episodes); never more valid labels than
   ``budget_left``. Returns ``(pairs, label, valid, margin)``."""
   pairs = _select(store, select_key, params, first, feed_type, num_queries,
-                  segment_length + 2 * window, large_batch, labelled)
+                  segment_length + 2 * window, large_batch, labelled,
+                  num_recent)
   margin = teachers.segment_margin(
       episodes.recent_mean_return(store, margin_episodes), segment_length,
       store.episode_length)
@@ -118,11 +126,12 @@ def _labelled_queries(teacher, store, select_key, teacher_key, params, first,
 
 
 def _select(store, key, params, first, feed_type, num_queries, length,
-            large_batch, labelled):
+            large_batch, labelled, num_recent=None):
   """Uniform pairs if ``first`` (traced) or feed_type 0, else selected
-  (k-center, feed types 3–5, against the ``labelled`` pairs)."""
+  (k-center, feed types 3–5, against the ``labelled`` pairs); from the
+  latest ``num_recent`` episodes (None: all stored)."""
   uniform = lambda: episodes.sample_segment_pairs(store, key, num_queries,
-                                                  length)
+                                                  length, num_recent)
   if feed_type == 0:
     return uniform()
   return jax.lax.cond(
@@ -130,7 +139,7 @@ def _select(store, key, params, first, feed_type, num_queries, length,
       lambda: selection.select_queries(
           store, key, params, feed_type=feed_type, num_queries=num_queries,
           segment_length=length, large_batch=large_batch,
-          labelled=labelled))
+          labelled=labelled, num_recent=num_recent))
 
 
 def make_surf_feedback_session(teacher: teachers.Teacher, trainer, *,
