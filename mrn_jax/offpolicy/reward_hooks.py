@@ -241,8 +241,6 @@ class PbRLPhases(RewardPhases):
     twice, and made XLA copy SAC's parameters and Adam moments on every
     iteration (0.6 s per 1000 steps at 256×2).
     """
-    cfg = self.config
-
     def intrinsic(batch, stats, learner, k):
       return self.intrinsic(ts.buffer, batch, stats, learner, k)
 
