@@ -10,7 +10,7 @@ from mrn_jax import config as config_lib
 from mrn_jax import envs
 
 CONFIG_DIR = pathlib.Path(__file__).parents[1] / "experiments" / "configs"
-VARIANTS = ("sac", "pebble", "surf", "rune", "mrn", "rime")
+VARIANTS = ("sac", "pebble", "surf", "rune", "mrn", "rime", "qpa")
 ON_POLICY = ("ppo", "prefppo")  # tests/test_ppo.py, tests/test_prefppo.py
 NOT_VARIANTS = ("__init__", "default", "tasks")  # shared by the variants
 
@@ -94,10 +94,15 @@ def test_every_field_is_commented():
     ("rime.num_warmup_steps", -2, "config.rime.num_warmup_steps: must be an"),
     ("rime.least_reward_update", -1, "config.rime.least_reward_update: must"),
     ("rime.warm_start_updates", -1, "config.rime.warm_start_updates: must"),
+    ("qpa.num_recent_episodes", 0, "config.qpa.num_recent_episodes: must be"),
+    ("qpa.num_recent_episodes", 101, "config.qpa.num_recent_episodes: 101 is "
+     "more than the episode store keeps"),
+    ("qpa.recent_fraction", 1.5, "config.qpa.recent_fraction: must be a"),
+    ("qpa.recent_fraction", -0.1, "config.qpa.recent_fraction: must be a"),
 ])
 def test_bad_values_name_the_field(field, value, match):
-  variant = field.split(".")[0] if field.startswith(("surf.", "rime.")) else (
-      "mrn")
+  variant = field.split(".")[0] if field.startswith(
+      ("surf.", "rime.", "qpa.")) else "mrn"
   config = _load(variant, "tiny")
   section = config
   *parents, leaf = field.split(".")
@@ -145,12 +150,19 @@ def test_surf_field_checks_apply_to_mrn_with_reward_surf():
 
 def test_algorithm_table_rows():
   rows = {name: config_lib.algorithm(_load(name, "tiny"))
-          for name in ("sac", "pebble", "surf", "rune", "mrn", "rime")}
+          for name in ("sac", "pebble", "surf", "rune", "mrn", "rime", "qpa")}
   assert not rows["sac"].learns_reward and rows["pebble"].learns_reward
   assert rows["surf"].surf and not rows["surf"].meta
   assert rows["rune"].rune and rows["mrn"].meta
   assert rows["rime"].rime and rows["rime"].learns_reward
   assert not any(rows[n].rime for n in ("sac", "pebble", "surf", "rune", "mrn"))
+  assert rows["qpa"].qpa and rows["qpa"].learns_reward
+  assert not any(rows[n].qpa for n in ("sac", "pebble", "surf", "rune", "mrn",
+                                       "rime"))
+  config = _load("qpa", "tiny")
+  config.reward.surf = True
+  with pytest.raises(config_lib.ConfigError, match="config.reward.surf: QPA"):
+    config_lib.validate(config)
   config = _load("rime", "tiny")
   config.reward.surf = True
   with pytest.raises(config_lib.ConfigError, match="config.reward.surf: RIME"):
@@ -193,3 +205,32 @@ def test_rime_values():
   assert config_lib.rime_warmup_epochs(_load("rime", "hammer_cpu")) == 17
   walker.rime.num_warmup_steps = 7
   assert config_lib.rime_warmup_epochs(walker) == 7
+
+
+def test_qpa_values():
+  """QPA's run_QPA.sh and train_QPA.yaml: N (max_reward_buffer_size) 10 on
+  DMC, 30 drawer-open, 60 door-open; ω (her_ratio) 0.5; one reward model,
+  uniform queries; walker 500k steps; its budgets and schedules; the CPU
+  size keeps its own budget and schedule."""
+  walker = _load("qpa", "walker_walk")
+  assert (walker.qpa.num_recent_episodes, walker.qpa.recent_fraction) == (
+      10, 0.5)
+  assert (walker.reward.ensemble_size, walker.reward.feed_type) == (1, 0)
+  assert walker.num_train_steps == 500_000 and walker.sac.actor_lr == 5e-4
+  assert walker.reward.reward_update == 2000
+  quadruped = _load("qpa", "quadruped_walk")
+  assert (quadruped.reward.max_feedback, quadruped.reward.reward_batch,
+          quadruped.reward.num_interact) == (1000, 100, 30_000)
+  door, drawer = _load("qpa", "door-open"), _load("qpa", "drawer-open")
+  assert (door.qpa.num_recent_episodes, drawer.qpa.num_recent_episodes) == (
+      60, 30)
+  assert (door.reward.max_feedback, door.reward.reward_batch,
+          door.reward.reward_update, door.sac.critic_lr) == (3000, 30, 200,
+                                                             1e-4)
+  assert _load("qpa", "hammer").qpa.num_recent_episodes == 30
+  assert _load("qpa", "hammer").reward.max_feedback == 10_000  # PEBBLE's
+  door_cpu = _load("qpa", "door-open_cpu")
+  assert door_cpu.qpa.num_recent_episodes == 60
+  assert (door_cpu.reward.max_feedback, door_cpu.num_train_steps) == (
+      100, 100_000)
+  assert _load("qpa", "tiny").reward.ensemble_size == 1
