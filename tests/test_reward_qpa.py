@@ -7,15 +7,17 @@ import numpy as np
 import pytest
 
 from experiments.configs import qpa as qpa_config
-from mrn_jax import hybrid_replay, replay, train
+from mrn_jax import hybrid_replay, replay, reward, train
 from mrn_jax.reward import qpa, selection
+
+# Module-scoped fixtures: keep this file on one xdist worker.
+pytestmark = pytest.mark.xdist_group("reward_qpa")
 
 LENGTH, KEEP = 4, 5  # one env: a ring of KEEP + 1 = 6 slots
 
 
 def _store(num_steps):
   """One env, 4-step episodes; obs = (episode id, t), action = (t,)."""
-  from mrn_jax import reward
   store = reward.init_episode_store(1, LENGTH, 2, 1, max_episodes=KEEP)
   for i in range(num_steps):
     episode, t = i // LENGTH, i % LENGTH
@@ -69,7 +71,6 @@ def test_query_segments_lie_only_in_the_window(request, store_name, n,
 
 
 def test_selected_candidates_come_from_the_window_too(wrapped_store):
-  from mrn_jax import reward
   params = reward.init_ensemble(jax.random.PRNGKey(1), 2, 1, n_members=3,
                                 hidden_size=8, depth=1)
   pairs = selection.select_queries(
