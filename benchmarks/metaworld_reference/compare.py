@@ -14,7 +14,7 @@ venv (``setup.sh``) through ``native.py``, called as a subprocess.
       collisions (one contact point between two flat cylinder faces is
       what rolls the native hammer in its grasp).
   python benchmarks/metaworld_reference/compare.py speed [--tasks ...]
-      Env steps/s: ours (``mrn_jax.envs.metaworld.benchmark``, 4 and 64
+      Env steps/s: ours (``mrn_jax.envs.speed``, 4 and 64
       envs, jitted scan of random actions) and native (one core, process
       CPU time), measured one after the other; run it on an idle machine.
   python benchmarks/metaworld_reference/compare.py settle [--tasks ...]
@@ -253,14 +253,14 @@ def print_experts(rows):
 
 # ----- speed ------------------------------------------------------------------
 def speed_table(tasks, venv, sizes=(4, 64)):
-  from mrn_jax.envs.metaworld import benchmark  # pylint: disable=import-outside-toplevel
+  from mrn_jax.envs import speed  # pylint: disable=import-outside-toplevel
   rows = []
   for task in tasks:
     out = subprocess.run([native_python(venv), NATIVE, "speed", task],
                          check=True, capture_output=True, text=True)
     row = {"task": task, "native_steps_per_s": float(out.stdout.split()[-1])}
     for n in sizes:
-      ours = benchmark.steps_per_second(task, n)
+      ours = speed.steps_per_second(task, n)
       row[f"ours_{n}_steps_per_s"] = ours["env_steps_per_s"]
       row[f"ours_{n}_compile_s"] = ours["compile_s"]
     rows.append(row)
