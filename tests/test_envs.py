@@ -26,15 +26,78 @@ FAMILY_TESTED = {
     "sweep-into": _METAWORLD_2, "hammer": _METAWORLD_2,
     "quadruped_walk": "test_quadruped.py::test_reset_and_step_shapes_finite",
 }
-GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED]
+# Playground DM Control tasks whose env class another task of this test
+# compiles: they differ from it only in constructor arguments (a target speed
+# or size, a sparse reward, a swing-up start), checked below without a
+# compile of their own.
+SHARED_CLASS = {
+    "walker_run": "walker_walk", "walker_stand": "walker_walk",
+    "cartpole_balance": "cartpole_swingup",
+    "cartpole_balance_sparse": "cartpole_swingup",
+    "cartpole_swingup_sparse": "cartpole_swingup",
+    "acrobot_swingup_sparse": "acrobot_swingup",
+    "reacher_hard": "reacher_easy",
+}
+# Playground DM Control tasks whose boundary rollout compiled in 28-85 s
+# (humanoid's in 180 s) on this 2-core machine with both cores training,
+# against 12-22 s for the Playground tasks compiled here: together they would add minutes to the
+# suite. ``benchmarks/dmc_speed.py`` runs the same boundary check on every
+# DM Control task and times each at 64 envs.
+COMPILED_BY_BENCHMARK = (
+    "ball_in_cup_catch", "finger_spin", "finger_turn_easy",
+    "finger_turn_hard", "fish_swim", "hopper_hop", "hopper_stand",
+    "humanoid_run", "humanoid_stand", "humanoid_walk", "swimmer_swimmer6")
+GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED
+           and name not in SHARED_CLASS and name not in COMPILED_BY_BENCHMARK]
 
 
 def test_every_task_is_covered_by_a_reset_step_test():
   # (GENERIC tasks also cross episode boundaries there; the family-tested
   # families cross them below.)
-  assert set(GENERIC) | set(FAMILY_TESTED) == set(envs.list_tasks())
+  assert (set(GENERIC) | set(FAMILY_TESTED) | set(SHARED_CLASS)
+          | set(COMPILED_BY_BENCHMARK)) == set(envs.list_tasks())
   assert not set(FAMILY_TESTED) - set(envs.list_tasks())
+  assert set(SHARED_CLASS.values()) <= set(GENERIC)
   assert {"cheetah_run", "walker_walk", "point_probe"} <= set(GENERIC)
+
+
+def test_every_dm_control_task_of_playground_is_registered():
+  from mujoco_playground import registry as playground
+  from mrn_jax.envs import dmc
+  assert sorted(dmc.PLAYGROUND_NAMES.values()) == sorted(
+      playground.dm_control_suite.ALL_ENVS)
+  assert set(dmc.PLAYGROUND_NAMES) <= set(envs.list_tasks())
+  assert {"walker_run", "hopper_hop", "humanoid_stand", "cartpole_swingup",
+          "ball_in_cup_catch", "point_mass_easy"} <= set(dmc.PLAYGROUND_NAMES)
+
+
+@pytest.mark.parametrize("name", sorted(SHARED_CLASS))
+def test_a_task_sharing_an_env_class_differs_only_in_its_arguments(name):
+  env = envs.make(name)
+  compiled = envs.make(SHARED_CLASS[name])
+  assert type(env.unwrapped) is type(compiled.unwrapped)
+  assert env.observation_size == compiled.observation_size
+  assert env.action_size == compiled.action_size
+  arguments, compiled_arguments = (_arguments(e.unwrapped)
+                                   for e in (env, compiled))
+  assert arguments.keys() == compiled_arguments.keys()
+  assert arguments != compiled_arguments, (
+      f"{name} builds the same env as {SHARED_CLASS[name]}")
+
+
+def _arguments(env):
+  """What a Playground env's constructor arguments set: its scalar
+  attributes and the methods it picked (a reset, a reward)."""
+  return {k: getattr(v, "__func__", v) for k, v in vars(env).items()
+          if isinstance(v, (bool, int, float)) or hasattr(v, "__func__")}
+
+
+@pytest.mark.parametrize("name", sorted(dmc_names := [
+    n for n in envs.list_tasks() if envs.get_spec(n).family == "dmc"]))
+def test_dm_control_tasks_have_the_papers_episodes(name):
+  config = envs.task_config(name)
+  assert config.episode_length == 1000 and config.action_repeat == 1
+  assert config.impl == "jax"
 
 
 @pytest.mark.parametrize("name", GENERIC)

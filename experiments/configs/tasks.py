@@ -18,6 +18,20 @@ TASKS = {
     "hammer": ("metaworld", 3e-4, 10_000, 50, 5000, 20, 5000),
 }
 
+# The other DM Control tasks (mrn_jax.envs.dmc): the paper gives them no
+# settings, so they take the official code's defaults (its agent config's
+# lr 1e-4; train_PEBBLE.yaml's 1400 labels, 128 per session every 5000
+# steps, 200 epochs; train_MRN.yaml's N = 5000).
+OFFICIAL_DMC_DEFAULTS = ("dmc", 1e-4, 1400, 128, 5000, 200, 5000)
+TASKS.update({task: OFFICIAL_DMC_DEFAULTS for task in (
+    "acrobot_swingup", "acrobot_swingup_sparse", "ball_in_cup_catch",
+    "cartpole_balance", "cartpole_balance_sparse", "cartpole_swingup",
+    "cartpole_swingup_sparse", "finger_spin", "finger_turn_easy",
+    "finger_turn_hard", "fish_swim", "hopper_hop", "hopper_stand",
+    "humanoid_run", "humanoid_stand", "humanoid_walk", "pendulum_swingup",
+    "point_mass_easy", "reacher_easy", "reacher_hard", "swimmer_swimmer6",
+    "walker_run", "walker_stand")})
+
 # family: (hidden_dim, hidden_depth, batch_size)
 NETWORKS = {"dmc": (1024, 2, 1024), "metaworld": (256, 3, 512)}
 

@@ -1,17 +1,50 @@
-"""DM Control walker_walk and cheetah_run, from MuJoCo Playground's MJX ports.
+"""Every DM Control suite task MuJoCo Playground ports to MJX.
 
-Action repeat 1 and 1000-step episodes, as in the paper. Playground's default
-MJX implementation (Warp) is replaced by the registry's per-backend choice.
+Registered under the names the official code passes to dm_control
+(``<domain>_<task>``, e.g. ``walker_run``, ``hopper_hop``), each built by
+Playground's ``dm_control_suite.load``. Action repeat 1 and 1000-step
+episodes, as in the paper; Playground's control time steps are
+dm_control's. Playground's default MJX implementation (Warp) is replaced by
+the registry's per-backend choice.
 """
 
-from mujoco_playground._src.dm_control_suite import cheetah, walker
+from mujoco_playground._src import dm_control_suite
 
 from mrn_jax.envs import registry
 
+# Our name (the official code's dm_control domain and task): Playground's.
+PLAYGROUND_NAMES = {
+    "acrobot_swingup": "AcrobotSwingup",
+    "acrobot_swingup_sparse": "AcrobotSwingupSparse",
+    "ball_in_cup_catch": "BallInCup",
+    "cartpole_balance": "CartpoleBalance",
+    "cartpole_balance_sparse": "CartpoleBalanceSparse",
+    "cartpole_swingup": "CartpoleSwingup",
+    "cartpole_swingup_sparse": "CartpoleSwingupSparse",
+    "cheetah_run": "CheetahRun",
+    "finger_spin": "FingerSpin",
+    "finger_turn_easy": "FingerTurnEasy",
+    "finger_turn_hard": "FingerTurnHard",
+    "fish_swim": "FishSwim",
+    "hopper_hop": "HopperHop",
+    "hopper_stand": "HopperStand",
+    "humanoid_run": "HumanoidRun",
+    "humanoid_stand": "HumanoidStand",
+    "humanoid_walk": "HumanoidWalk",
+    "pendulum_swingup": "PendulumSwingup",
+    "point_mass_easy": "PointMass",
+    "reacher_easy": "ReacherEasy",
+    "reacher_hard": "ReacherHard",
+    "swimmer_swimmer6": "SwimmerSwimmer6",
+    "walker_run": "WalkerRun",
+    "walker_stand": "WalkerStand",
+    "walker_walk": "WalkerWalk",
+}
 
-def _config(module):
+
+def _default_config(playground_name):
   def default_config():
-    config = module.default_config()
+    config = dm_control_suite.get_default_config(playground_name)
     with config.unlocked():
       config.episode_length = 1000
       config.action_repeat = 1
@@ -20,13 +53,12 @@ def _config(module):
   return default_config
 
 
-def _walker_walk(config):
-  return walker.PlanarWalker(move_speed=walker.WALK_SPEED, config=config)
+def _env_class(playground_name):
+  def env_class(config):
+    return dm_control_suite.load(playground_name, config=config)
+  return env_class
 
 
-def _cheetah_run(config):
-  return cheetah.Run(config=config)
-
-
-registry.register("walker_walk", _walker_walk, _config(walker), family="dmc")
-registry.register("cheetah_run", _cheetah_run, _config(cheetah), family="dmc")
+for _name, _playground in PLAYGROUND_NAMES.items():
+  registry.register(_name, _env_class(_playground),
+                    _default_config(_playground), family="dmc")

@@ -1,0 +1,101 @@
+"""Every DM Control task: episode boundaries, then env steps/s at 64 envs.
+
+Usage::
+
+  python benchmarks/dmc_speed.py [--tasks walker_run,hopper_hop] \
+      [--num_envs 64] [--boundaries_only] [--out dmc_speed.json]
+
+For each task (default: every registered DM Control task), in order:
+
+1. the test suite's episode-boundary check (``tests/episode_checks.py``):
+   13 random steps of 2 envs in 4-step episodes, which must end exactly at
+   the time limit, as truncation, and restart from a fresh reset. The suite
+   compiles this only for the tasks whose step compiles quickly
+   (``tests/test_envs.py``); this script runs it for all of them.
+2. env steps/s and compile time at ``--num_envs``
+   (:func:`mrn_jax.envs.speed.steps_per_second`: a jitted 100-step scan of
+   random actions, timed on its second call).
+
+Prints a Markdown table; run it on an idle machine (one process, both
+cores). A task that fails its boundary check is reported and the script
+exits 1 after the rest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+
+from mrn_jax import envs
+from mrn_jax.envs import speed
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+import episode_checks  # noqa: E402  pylint: disable=wrong-import-position
+
+BOUNDARY_ENVS, BOUNDARY_LENGTH, BOUNDARY_STEPS = 2, 4, 13
+
+
+def dmc_tasks() -> list[str]:
+  return [t for t in envs.list_tasks() if envs.get_spec(t).family == "dmc"]
+
+
+def boundary_check(task: str) -> float:
+  """Runs the boundary check; returns its wall seconds (mostly compile)."""
+  start = time.time()
+  env = envs.make(task, num_envs=BOUNDARY_ENVS, episode_length=BOUNDARY_LENGTH)
+  _, record = episode_checks.make_boundary_rollout(
+      env, BOUNDARY_ENVS, BOUNDARY_STEPS, BOUNDARY_LENGTH)(jax.random.PRNGKey(0))
+  episode_checks.assert_episode_boundaries(record, BOUNDARY_LENGTH)
+  return time.time() - start
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("--tasks", default="",
+                      help="comma-separated (default: every DM Control task)")
+  parser.add_argument("--num_envs", type=int, default=64)
+  parser.add_argument("--boundaries_only", action="store_true",
+                      help="only the boundary checks (no timing: for a busy "
+                      "machine)")
+  parser.add_argument("--out", default="", help="write the rows as JSON here")
+  args = parser.parse_args(argv)
+  tasks = args.tasks.split(",") if args.tasks else dmc_tasks()
+  unknown = sorted(set(tasks) - set(dmc_tasks()))
+  if unknown:
+    parser.error(f"not DM Control tasks: {', '.join(unknown)}; known: "
+                 f"{', '.join(dmc_tasks())}")
+  rows, failed = [], []
+  for i, task in enumerate(tasks):
+    row = {"task": task}
+    try:
+      row["boundary_check_s"] = round(boundary_check(task), 1)
+      row["boundaries"] = "ok"
+    except AssertionError as e:
+      row["boundaries"] = f"FAILED: {e}"
+      failed.append(task)
+    if not args.boundaries_only:
+      row.update(speed.steps_per_second(task, args.num_envs))
+    rows.append(row)
+    print(f"[{i + 1}/{len(tasks)}] {json.dumps(row)}", flush=True)
+  print(f"\n| task | boundaries | env steps/s, {args.num_envs} envs | "
+        "compile (s) |\n|---|---|---|---|")
+  for r in rows:
+    timed = "env_steps_per_s" in r
+    print(f"| {r['task']} | {r['boundaries']} | "
+          + (f"{r['env_steps_per_s']:.0f} | {r['compile_s']:.0f} |" if timed
+             else "– | – |"))
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(rows, f, indent=1)
+  if failed:
+    print(f"episode boundaries failed: {', '.join(failed)}", file=sys.stderr)
+  return 1 if failed else 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
