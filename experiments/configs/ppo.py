@@ -33,6 +33,9 @@ TASKS = {
     "sweep-into": (32, 250, 256, 3e-4, 0.92, 3_000_000),
     "hammer": _BUTTON,
 }
+# The other DM Control tasks (tasks.OFFICIAL_DMC_DEFAULTS): as walker_walk.
+TASKS.update({task: _WALKER for task, row in tasks.TASKS.items()
+              if row == tasks.OFFICIAL_DMC_DEFAULTS})
 assert set(TASKS) == set(tasks.TASKS)
 
 
