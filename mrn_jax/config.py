@@ -273,6 +273,9 @@ def _validate_pbrl(config, task_config) -> None:
   _check(r.teacher in TEACHERS + (HUMAN_TEACHER,), "reward.teacher",
          f"unknown teacher {r.teacher!r}; valid: "
          f"{', '.join(TEACHERS + (HUMAN_TEACHER,))}")
+  eps = r.teacher_eps_mistake
+  _check(_is_number(eps) and 0 <= eps <= 1, "reward.teacher_eps_mistake",
+         f"must be a probability, a number in [0, 1], got {eps!r}")
   if r.teacher == HUMAN_TEACHER:
     _validate_human(config)
   episode_length = int(task_config.episode_length)

@@ -139,7 +139,7 @@ class RewardPhases:
     self.should_stop = lambda: False
     self.before_session = lambda: None
     self.teacher = None if self.waits_for_human else reward.make_teacher(
-        r.teacher)
+        r.teacher, r.teacher_eps_mistake)
     # Extra steps stored on each side of a segment (SURF's window).
     self.window = config.surf.window if surf else 0
     # QPA: the episodes queries may come from (None: the whole store).

@@ -82,6 +82,10 @@ def test_every_field_is_commented():
     ("surf.threshold_u", 1.5, "config.surf.threshold_u: must be in"),
     ("surf.mu", 0, "config.surf.mu: must be a positive integer"),
     ("reward.teacher", "sloppy", "config.reward.teacher: unknown teacher"),
+    ("reward.teacher_eps_mistake", 1.5, "config.reward.teacher_eps_mistake: "
+     "must be a probability"),
+    ("reward.teacher_eps_mistake", -0.1, "config.reward.teacher_eps_mistake: "
+     "must be a probability"),
     ("reward.segment_length", 5000, "config.reward.segment_length: 5000 is longer"),
     ("sac.matmul_dtype", "float16", "config.sac.matmul_dtype: unknown dtype"),
     ("checkpoints_kept", 0, "config.checkpoints_kept: 0 must be a whole"),

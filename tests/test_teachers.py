@@ -80,6 +80,19 @@ def test_mistake_flip_rate():
   assert abs(float(1.0 - labels.mean()) - 0.1) < 0.01
 
 
+def test_mistake_rate_is_the_config_s():
+  """reward.teacher_eps_mistake sets the mistake teacher's flip rate and
+  leaves the other teachers as they are."""
+  r0, r1 = constant_pairs(0.0, 1.0)
+  teacher = reward.make_teacher("mistake", 0.2)
+  assert teacher.spec.eps_mistake == 0.2
+  labels, _ = label(teacher, r0, r1, jax.random.PRNGKey(2), 1.0)
+  assert abs(float(1.0 - labels.mean()) - 0.2) < 0.015
+  assert reward.make_teacher("mistake").spec.eps_mistake == 0.1
+  for name in ("oracle", "noisy", "equal"):
+    assert reward.make_teacher(name, 0.2).spec == teachers.TEACHERS[name]
+
+
 def test_skip_drops_low_return_pairs():
   # margin 10 -> thres_skip 1: pairs whose better segment sums below 1 go.
   sums0 = jnp.array([0.5, 2.0, 0.9, -3.0, 1.0])

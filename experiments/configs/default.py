@@ -63,6 +63,7 @@ def get_config():
   c.reward.feed_type = 1  # query selection: 0 uniform, 1 disagreement, 2 entropy, 3 k-center, 4 k-center + disagreement, 5 k-center + entropy
   c.reward.large_batch = 10  # candidate multiplier for disagreement/entropy
   c.reward.teacher = "oracle"  # oracle, mistake, noisy, skip, myopic, equal (B-Pref), or human (a person, in a browser: the human section)
+  c.reward.teacher_eps_mistake = 0.1  # probability that the 'mistake' teacher flips a label (B-Pref's 0.1); the other teachers ignore it
   c.reward.num_episodes = 100  # most recent episodes queries are drawn from
   c.reward.dataset_capacity = 0  # preference pairs kept; 0 means max_feedback
   c.reward.surf = False  # train the reward with SURF (the surf section) on any PbRL algo, e.g. MRN

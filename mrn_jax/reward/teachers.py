@@ -116,9 +116,17 @@ class Teacher:
     return label_pairs(self.spec, reward0, reward1, key, thresholds)
 
 
-def make_teacher(name: str) -> Teacher:
-  """The B-Pref teacher ``name``; unknown names fail with the valid ones."""
+def make_teacher(name: str, eps_mistake: float | None = None) -> Teacher:
+  """The B-Pref teacher ``name``; unknown names fail with the valid ones.
+
+  ``eps_mistake`` (the config's ``reward.teacher_eps_mistake``), if given,
+  is the flip probability of the ``mistake`` teacher (B-Pref's default:
+  0.1); the other teachers make no mistakes and ignore it.
+  """
   if name not in TEACHERS:
     raise ValueError(f"unknown teacher {name!r}; valid teachers: "
                      f"{', '.join(TEACHERS)}")
-  return Teacher(name=name, spec=TEACHERS[name])
+  spec = TEACHERS[name]
+  if eps_mistake is not None and name == "mistake":
+    spec = dataclasses.replace(spec, eps_mistake=float(eps_mistake))
+  return Teacher(name=name, spec=spec)
