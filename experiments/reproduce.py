@@ -5,7 +5,8 @@ Suites (:data:`SUITES`):
 * ``paper``: Figures 2–3, the nine tasks × SAC (true reward), PEBBLE, SURF,
   RUNE, PrefPPO and MRN, 10 seeds each, the paper's configs and label
   budgets (``<algo>.py:<task>``); Figure 4, walker_walk and door-open ×
-  PEBBLE/MRN with 100/400/1000/2000 labels, 5 seeds.
+  PEBBLE/MRN with 100/400/1000/2000 labels, 5 seeds; and the robust
+  suite's noisy-teacher grid at the paper's size (``--only robust/``).
 * ``cpu``: a reduced grid for a 2-core CPU, at the CPU size
   (``<algo>.py:<task>_cpu``: 256×2 networks, batch 256, 4 envs, 100k steps)
   and one SAC update per env step in every SAC-family cell
@@ -20,11 +21,18 @@ Suites (:data:`SUITES`):
   (``benchmarks/official_learning``): walker_walk and button-press ×
   PEBBLE, MRN and SAC, 5 seeds, at the CPU size with 1 env, one update per
   env step and 10 evaluation episodes (:data:`SIDE_BY_SIDE`).
+* ``robust``: the noisy-teacher grid (:func:`robust_cells`): PEBBLE, MRN,
+  RIME and QPA × the B-Pref teachers oracle, mistake with ε = 0.1 and 0.2
+  (``reward.teacher_eps_mistake``), noisy and equal × walker_walk and
+  button-press, 3 seeds each, at the CPU size with one update per env step
+  (:data:`CPU_RATIO`); each method is tested against PEBBLE under the same
+  teacher.
 * ``smoke``: two probe-task cells of 2 seeds (the tests' size).
 
 Each cell (algo × task × label budget) is one run directory
-``<root>/<suite>/<algo>/<task>[/labels_<n>]`` whose seeds train together in
-one program (``num_seeds``). A cell whose checkpoint is at
+``<root>/<suite>/<algo>/<task>[/labels_<n>]`` (a cell of the noisy-teacher
+grid: ``<root>/<suite>/robust/<algo>/<task>/<teacher>``) whose seeds train
+together in one program (``num_seeds``). A cell whose checkpoint is at
 ``num_train_steps`` is skipped; one with an earlier checkpoint resumes from
 it (``mrn_jax.train.train``); so the command can be killed and relaunched.
 ``--jobs 2`` runs two cells at a time, each in its own process pinned to
@@ -35,13 +43,16 @@ one core. At the end (and with ``--report_only``) it writes
   return (DMC) or success rate (Meta-world) against env steps;
 * ``results.md``: the final value of each cell (mean ± std over seeds) and
   the critic's Q-error (``eval/q_mse_normalized``), next to the paper's
-  Table 1 where the paper gives one (it gives no final returns there).
+  Table 1 where the paper gives one (it gives no final returns there), and
+  each preference method's Welch p-value against PEBBLE's cell of the same
+  task, labels and teacher.
 
 Examples::
 
   mrn-reproduce --suite cpu --jobs 2
   mrn-reproduce --suite paper --only mrn/walker_walk --root runs/reproduce
   mrn-reproduce --suite cpu --dry_run
+  mrn-reproduce --suite robust --only robust/rime/walker_walk --jobs 2
 """
 
 from __future__ import annotations
@@ -85,11 +96,16 @@ class Cell:
   labels: int = 0  # 0: the config's max_feedback
   overrides: tuple = ()  # ((field, value), ...) set on the config
   also_in: tuple = ()  # further figures that show this cell
+  # A key of ROBUST_TEACHERS (its overrides are in ``overrides``): the cell
+  # is one of the noisy-teacher grid's, named robust/<algo>/<task>/<teacher>.
+  # "": the config's teacher (oracle), outside that grid.
+  teacher: str = ""
 
   @property
   def name(self) -> str:
-    return f"{self.algo}/{self.task}" + (f"/labels_{self.labels}"
-                                         if self.labels else "")
+    return (("robust/" if self.teacher else "") + f"{self.algo}/{self.task}"
+            + (f"/labels_{self.labels}" if self.labels else "")
+            + (f"/{self.teacher}" if self.teacher else ""))
 
   @property
   def figures(self) -> tuple:
@@ -119,12 +135,42 @@ def _algos() -> list[str]:
           if os.path.exists(os.path.join(CONFIGS, f"{a}.py"))]
 
 
+# The noisy-teacher grid's B-Pref teachers: name -> the overrides that set
+# it (the mistake teacher's ε explicitly, at 0.1 too).
+ROBUST_TEACHERS = {
+    "oracle": (("reward.teacher", "oracle"),),
+    "mistake0.1": (("reward.teacher", "mistake"),
+                   ("reward.teacher_eps_mistake", 0.1)),
+    "mistake0.2": (("reward.teacher", "mistake"),
+                   ("reward.teacher_eps_mistake", 0.2)),
+    "noisy": (("reward.teacher", "noisy"),),
+    "equal": (("reward.teacher", "equal"),),
+}
+ROBUST_METHODS = ("pebble", "mrn", "rime", "qpa")
+ROBUST_TASKS = ("walker_walk", "button-press")
+
+
+def robust_cells(cpu_size: bool = True) -> list[Cell]:
+  """The noisy-teacher grid: PEBBLE, MRN, RIME and QPA × the teachers of
+  :data:`ROBUST_TEACHERS` × walker_walk and button-press, 3 seeds each;
+  at the CPU size (``<task>_cpu``, one update per env step:
+  :data:`CPU_RATIO`) or the paper's (``<task>``). One figure per teacher
+  (``robust_<teacher>``)."""
+  return [Cell(f"robust_{teacher}", algo, task,
+               f"{task}_cpu" if cpu_size else task, 3,
+               overrides=(CPU_RATIO if cpu_size else ()) + overrides,
+               teacher=teacher)
+          for teacher, overrides in ROBUST_TEACHERS.items()
+          for task in ROBUST_TASKS for algo in ROBUST_METHODS]
+
+
 def paper_cells() -> list[Cell]:
   cells = [Cell("figures_2_3", algo, task, task, 10)
            for task in DMC + METAWORLD for algo in _algos()]
   cells += [Cell("figure_4", algo, task, task, 5, labels=n)
             for task in ("walker_walk", "door-open")
             for algo in ("pebble", "mrn") for n in (100, 400, 1000, 2000)]
+  cells += robust_cells(cpu_size=False)
   return cells
 
 
@@ -202,7 +248,8 @@ def smoke_cells() -> list[Cell]:
 
 
 SUITES = {"paper": paper_cells, "cpu": cpu_cells,
-          "side_by_side": side_by_side_cells, "smoke": smoke_cells}
+          "side_by_side": side_by_side_cells, "robust": robust_cells,
+          "smoke": smoke_cells}
 
 
 def status(cell: Cell, workdir: str) -> str:
@@ -297,26 +344,34 @@ def _metric(task: str) -> str:
 
 
 def versus_pebble(finals: dict) -> dict:
-  """``{(task, labels, algo): Welch p}`` of each preference method's final
-  values against PEBBLE's in the cell of the same task and labels (the
-  paper's claim is MRN against PEBBLE); ``finals`` maps the same keys to
-  the per-seed final values."""
+  """``{(*condition, algo): Welch p}`` of each preference method's final
+  values against PEBBLE's under the same condition (the paper's claim is
+  MRN against PEBBLE); ``finals`` maps the same keys to the per-seed final
+  values. The report's condition is (task, labels, teacher): a cell is
+  never tested against PEBBLE under another teacher."""
   out = {}
-  for (task, labels, algo), values in finals.items():
-    pebble = finals.get((task, labels, "pebble"))
+  for (*condition, algo), values in finals.items():
+    pebble = finals.get((*condition, "pebble"))
     if algo not in ("pebble", "sac") and pebble is not None:
-      out[(task, labels, algo)] = stats.welch(values, pebble).p
+      out[(*condition, algo)] = stats.welch(values, pebble).p
   return out
+
+
+def _teacher_text(config) -> str:
+  """A preference cell's teacher as the report shows it."""
+  r = config.reward
+  return (f"{r.teacher} (ε {r.teacher_eps_mistake:g})"
+          if r.teacher == "mistake" else r.teacher)
 
 
 def report(cells: list[Cell], root: str) -> str:
   """Writes the figures and ``results.md`` under ``root``; returns the
   Markdown."""
   from experiments import plot
-  lines = ["| figure | task | algo | labels | seeds | steps | final "
+  lines = ["| figure | task | algo | teacher | labels | seeds | steps | final "
            "(mean ± std) | vs PEBBLE, Welch p | Q-error, normalised "
            "(mean ± std) | paper Q-MSE (Table 1) |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
   by_figure: dict = {}
   rows, finals = [], {}
   for cell in cells:
@@ -337,19 +392,24 @@ def report(cells: list[Cell], root: str) -> str:
     for figure in cell.figures:
       by_figure.setdefault(figure, {}).setdefault(cell.task, []).append(
           (label, steps, table))
-    labels = (cell.labels or cell.config().reward.max_feedback
+    config = cell.config()
+    labels = (cell.labels or config.reward.max_feedback
               if cell.algo != "sac" else 0)
-    finals[(cell.task, labels, cell.algo)] = table[:, -1]
-    rows.append((cell, labels, steps, table,
+    # Paired with PEBBLE's cell of the same task, labels and teacher: the
+    # teacher grid's name (a cell outside it: "", the config's oracle).
+    finals[(cell.task, labels, cell.teacher, cell.algo)] = table[:, -1]
+    teacher = _teacher_text(config) if cell.algo != "sac" else "—"
+    rows.append((cell, labels, teacher, steps, table,
                  row.get("eval/q_mse_normalized")))
   p_values = versus_pebble(finals)
-  for cell, labels, steps, table, q in rows:
+  for cell, labels, teacher, steps, table, q in rows:
     final = f"{table[:, -1].mean():.3g} ± {table[:, -1].std():.2g}"
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
-    p = p_values.get((cell.task, labels, cell.algo))
+    p = p_values.get((cell.task, labels, cell.teacher, cell.algo))
     p_text = "—" if p is None or math.isnan(p) else f"{p:.2g}"
     lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {cell.algo} | "
+                 f"{teacher} | "
                  f"{labels or '—'} | {table.shape[0]} | {int(steps[-1])} | "
                  f"{final} | {p_text} | {q_text} | "
                  f"{PAPER_Q_MSE.get((cell.task, cell.algo), '—')} |")

@@ -2,6 +2,7 @@
 
 import os
 
+import numpy as np
 import pytest
 
 from experiments import reproduce
@@ -49,6 +50,58 @@ def test_every_cell_of_every_suite_has_a_valid_config():
   assert {cpu[f"{a}/walker_walk/labels_{n}"].reward.max_feedback
           for a in ("pebble", "mrn") for n in (50, 200)} == {50, 200}
   assert cpu["pebble/button-press"].num_train_steps == 100_000
+
+
+ROBUST_TEACHERS = {"oracle": ("oracle", None), "mistake0.1": ("mistake", 0.1),
+                   "mistake0.2": ("mistake", 0.2), "noisy": ("noisy", None),
+                   "equal": ("equal", None)}
+
+
+def _robust_grid(cells):
+  """{(algo, task, teacher): cell} of the noisy-teacher cells in ``cells``."""
+  return {(c.algo, c.task, c.teacher): c for c in cells if c.teacher}
+
+
+def test_robust_suite_is_the_noisy_teacher_grid(capsys):
+  """4 methods × 5 teachers × 2 tasks, 3 seeds, the CPU size at one update
+  per env step; each cell's validated config has its teacher and ε; the
+  paper suite has the same 40 cells at the paper's size."""
+  cells = reproduce.SUITES["robust"]()
+  grid = _robust_grid(cells)
+  assert len(cells) == len(grid) == 40
+  assert set(grid) == {(a, t, teacher) for a in ("pebble", "mrn", "rime", "qpa")
+                       for t in ("walker_walk", "button-press")
+                       for teacher in ROBUST_TEACHERS}
+  for (algo, task, teacher), cell in grid.items():
+    assert cell.name == f"robust/{algo}/{task}/{teacher}"
+    assert cell.num_seeds == 3 and cell.config_arg == f"{task}_cpu", cell.name
+    config = cell.config()
+    config_lib.validate(config)
+    assert (config.algo, config.task, config.num_seeds) == (algo, task, 3)
+    assert config.sac.hidden_dim == 256 and config.update_to_data == 1.0
+    name, eps = ROBUST_TEACHERS[teacher]
+    assert config.reward.teacher == name, cell.name
+    if eps is not None:
+      assert config.reward.teacher_eps_mistake == eps, cell.name
+  paper = _robust_grid(reproduce.paper_cells())
+  assert set(paper) == set(grid)
+  for key, cell in paper.items():
+    assert cell.name == grid[key].name and cell.num_seeds == 3
+    assert cell.config_arg == cell.task  # the paper's size
+    config = cell.config()
+    config_lib.validate(config)
+    assert config.reward.teacher == ROBUST_TEACHERS[cell.teacher][0]
+    assert config.reward.teacher_eps_mistake == (
+        ROBUST_TEACHERS[cell.teacher][1] or 0.1)
+    assert (config.sac.hidden_dim, config.num_envs) == (
+        {"walker_walk": 1024, "button-press": 256}[cell.task], 1)
+  # --only picks a cell of the grid by its name.
+  assert reproduce.main(["--suite", "robust", "--only",
+                         "robust/rime/walker_walk/mistake0.2", "--dry_run",
+                         "--root", "/nonexistent"]) == 0
+  out = capsys.readouterr().out.splitlines()
+  assert len(out) == 1 and out[0].startswith(
+      "robust/rime/walker_walk/mistake0.2 "), out
 
 
 def test_side_by_side_cells_follow_the_official_harness_protocol():
@@ -181,6 +234,60 @@ def test_each_preference_cell_is_tested_against_pebble_s():
                ("walker_walk", 50, "mrn"):
                stats.welch([9.0, 8.0, 7.0], [1.0, 1.5, 2.5]).p}
   assert p["walker_walk", 50, "mrn"] < 0.01 < p["walker_walk", 100, "mrn"]
+
+
+def test_robust_p_values_pair_pebble_of_the_same_teacher(tmp_path,
+                                                         monkeypatch):
+  """In the report, each method of the noisy-teacher grid is tested against
+  PEBBLE's cell of the same task and teacher, not of another teacher's: the
+  cells here differ only in teacher and PEBBLE's means differ by teacher."""
+  import json
+  from experiments import stats
+  cells = [c for c in reproduce.robust_cells() if c.task == "walker_walk"
+           and c.teacher in ("oracle", "mistake0.2")]
+  finals = {("pebble", "oracle"): [100.0, 110.0, 120.0],
+            ("pebble", "mistake0.2"): [10.0, 20.0, 30.0],
+            ("mrn", "oracle"): [100.0, 110.0, 120.0],  # = PEBBLE's: p = 1
+            ("mrn", "mistake0.2"): [100.0, 110.0, 120.0],
+            ("rime", "oracle"): [50.0, 60.0, 80.0],
+            ("rime", "mistake0.2"): [15.0, 25.0, 40.0],
+            ("qpa", "oracle"): [130.0, 90.0, 110.0],
+            ("qpa", "mistake0.2"): [10.0, 20.0, 30.0]}  # = PEBBLE's: p = 1
+  for cell in cells:  # a run directory as a finished cell leaves it
+    workdir = os.path.join(tmp_path, cell.name)
+    os.makedirs(workdir)
+    with open(os.path.join(workdir, "config.json"), "w") as f:
+      json.dump({"algo": cell.algo, "task": cell.task, "seed": 0}, f)
+    with open(os.path.join(workdir, "metrics.csv"), "w") as f:
+      f.write("step,seed,eval/episode_return\n")
+      for seed, value in enumerate(finals[cell.algo, cell.teacher]):
+        f.write(f"0,{seed},1.0\n100000,{seed},{value}\n")
+  monkeypatch.setattr(reproduce, "_plot_figure", lambda *args: None)
+  table = reproduce.report(cells, str(tmp_path))
+  rows = {}
+  for line in table.splitlines()[2:]:
+    fields = [f.strip() for f in line.strip("|").split("|")]
+    rows[fields[2], fields[3]] = fields  # algo, teacher
+  assert set(rows) == {(a, t) for a in ("pebble", "mrn", "rime", "qpa")
+                       for t in ("oracle", "mistake (ε 0.2)")}
+  teachers = {"oracle": "oracle", "mistake0.2": "mistake (ε 0.2)"}
+  for (algo, teacher), values in finals.items():
+    fields = rows[algo, teachers[teacher]]
+    assert fields[7] == (f"{np.mean(values):.3g} ± "
+                         f"{np.std(values):.2g}"), fields
+    if algo == "pebble":
+      assert fields[8] == "—"
+      continue
+    p = stats.welch(values, finals["pebble", teacher]).p
+    assert fields[8] == f"{p:.2g}", (algo, teacher, fields)
+  assert rows["mrn", "oracle"][8] == rows["qpa", "mistake (ε 0.2)"][8] == "1"
+  assert float(rows["mrn", "mistake (ε 0.2)"][8]) < 0.01  # vs its PEBBLE
+  # The pairing itself: the teacher is part of the condition.
+  p = reproduce.versus_pebble({("w", 100, "a", "pebble"): [1.0, 2.0, 3.0],
+                               ("w", 100, "b", "pebble"): [7.0, 8.0, 9.5],
+                               ("w", 100, "b", "mrn"): [1.0, 2.0, 3.0]})
+  assert p == {("w", 100, "b", "mrn"):
+               stats.welch([1.0, 2.0, 3.0], [7.0, 8.0, 9.5]).p}
 
 
 def test_one_job_trains_in_the_main_thread(tmp_path, monkeypatch):
