@@ -347,8 +347,9 @@ def versus_pebble(finals: dict) -> dict:
   """``{(*condition, algo): Welch p}`` of each preference method's final
   values against PEBBLE's under the same condition (the paper's claim is
   MRN against PEBBLE); ``finals`` maps the same keys to the per-seed final
-  values. The report's condition is (task, labels, teacher): a cell is
-  never tested against PEBBLE under another teacher."""
+  values. The report's condition is (task, the cell's label sweep, teacher):
+  a cell is never tested against PEBBLE under another teacher, or against
+  another figure's cells."""
   out = {}
   for (*condition, algo), values in finals.items():
     pebble = finals.get((*condition, "pebble"))
@@ -362,6 +363,15 @@ def _teacher_text(config) -> str:
   r = config.reward
   return (f"{r.teacher} (ε {r.teacher_eps_mistake:g})"
           if r.teacher == "mistake" else r.teacher)
+
+
+def _condition(cell: Cell) -> tuple:
+  """The report's key of a cell, ``(task, labels, teacher, algo)``: paired
+  with PEBBLE's cell of the same task, label sweep and teacher. ``labels``
+  is the cell's own (0: the config's count, as in Figures 2-3; Figure 4's
+  100-label cells are other runs), the teacher the grid's name ("" outside
+  it: the config's oracle)."""
+  return (cell.task, cell.labels, cell.teacher, cell.algo)
 
 
 def report(cells: list[Cell], root: str) -> str:
@@ -395,9 +405,7 @@ def report(cells: list[Cell], root: str) -> str:
     config = cell.config()
     labels = (cell.labels or config.reward.max_feedback
               if cell.algo != "sac" else 0)
-    # Paired with PEBBLE's cell of the same task, labels and teacher: the
-    # teacher grid's name (a cell outside it: "", the config's oracle).
-    finals[(cell.task, labels, cell.teacher, cell.algo)] = table[:, -1]
+    finals[_condition(cell)] = table[:, -1]
     teacher = _teacher_text(config) if cell.algo != "sac" else "—"
     rows.append((cell, labels, teacher, steps, table,
                  row.get("eval/q_mse_normalized")))
@@ -406,7 +414,7 @@ def report(cells: list[Cell], root: str) -> str:
     final = f"{table[:, -1].mean():.3g} ± {table[:, -1].std():.2g}"
     q_text = (f"{q[1][:, -1].mean():.3g} ± {q[1][:, -1].std():.2g}"
               if q is not None else "—")
-    p = p_values.get((cell.task, labels, cell.teacher, cell.algo))
+    p = p_values.get(_condition(cell))
     p_text = "—" if p is None or math.isnan(p) else f"{p:.2g}"
     lines.append(f"| {', '.join(cell.figures)} | {cell.task} | {cell.algo} | "
                  f"{teacher} | "

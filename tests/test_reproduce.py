@@ -290,6 +290,46 @@ def test_robust_p_values_pair_pebble_of_the_same_teacher(tmp_path,
                stats.welch([1.0, 2.0, 3.0], [7.0, 8.0, 9.5]).p}
 
 
+def test_a_labels_sweep_cell_is_tested_against_pebble_of_its_own_sweep(
+    tmp_path, monkeypatch):
+  """The paper suite's Figures 2-3 cells (the config's 100 labels) and its
+  Figure 4 cells at 100 labels are other run directories with the same task,
+  label count and teacher: each MRN cell is tested against the PEBBLE cell
+  of its own figure, not the other's seeds."""
+  import json
+  from experiments import stats
+  cells = [c for c in reproduce.paper_cells() if c.task == "walker_walk"
+           and c.algo in ("pebble", "mrn") and c.labels in (0, 100)
+           and not c.teacher]
+  assert sorted(c.name for c in cells) == [
+      "mrn/walker_walk", "mrn/walker_walk/labels_100", "pebble/walker_walk",
+      "pebble/walker_walk/labels_100"]
+  finals = {"pebble/walker_walk": [100.0, 110.0, 120.0],
+            "mrn/walker_walk": [100.0, 110.0, 120.0],  # = its PEBBLE: p = 1
+            "pebble/walker_walk/labels_100": [10.0, 20.0, 30.0],
+            "mrn/walker_walk/labels_100": [100.0, 105.0, 125.0]}
+  for cell in cells:
+    workdir = os.path.join(tmp_path, cell.name)
+    os.makedirs(workdir)
+    with open(os.path.join(workdir, "config.json"), "w") as f:
+      json.dump({"algo": cell.algo, "task": cell.task, "seed": 0}, f)
+    with open(os.path.join(workdir, "metrics.csv"), "w") as f:
+      f.write("step,seed,eval/episode_return\n")
+      for seed, value in enumerate(finals[cell.name]):
+        f.write(f"0,{seed},1.0\n100000,{seed},{value}\n")
+  monkeypatch.setattr(reproduce, "_plot_figure", lambda *args: None)
+  table = reproduce.report(cells, str(tmp_path))
+  p_values = {}
+  for line in table.splitlines()[2:]:
+    fields = [f.strip() for f in line.strip("|").split("|")]
+    p_values.setdefault(fields[2], []).append((fields[0], fields[8]))
+  mrn = dict(p_values["mrn"])
+  assert mrn["figures_2_3"] == "1", mrn
+  expected = stats.welch(finals["mrn/walker_walk/labels_100"],
+                         finals["pebble/walker_walk/labels_100"]).p
+  assert mrn["figure_4"] == f"{expected:.2g}", mrn
+
+
 def test_one_job_trains_in_the_main_thread(tmp_path, monkeypatch):
   """With --jobs 1 each cell trains in this process's main thread, where
   the trainer installs its SIGINT/SIGTERM handlers (a checkpoint at the
