@@ -163,7 +163,7 @@ BAD_INPUTS = [
     ("batch_size", ["--config", SAC, "--config.batch_size=-3"], None, 2,
      "config.batch_size: must be a positive integer, got -3"),
     ("task", ["--config", SAC, "--config.task=nope"], None, 2,
-     "config.task: unknown task 'nope'; registered tasks: button-press"),
+     "config.task: unknown task 'nope'; registered tasks: acrobot_swingup"),
     ("algo", ["--config", SAC, "--config.algo=sacc"], None, 2,
      "config.algo: unknown algorithm 'sacc'"),
     ("teacher", ["--config", MRN, "--config.reward.teacher=persn"], None, 2,

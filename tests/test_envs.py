@@ -36,17 +36,17 @@ SHARED_CLASS = {
     "cartpole_balance_sparse": "cartpole_swingup",
     "cartpole_swingup_sparse": "cartpole_swingup",
     "acrobot_swingup_sparse": "acrobot_swingup",
-    "reacher_hard": "reacher_easy",
 }
-# Playground DM Control tasks whose boundary rollout compiled in 28-85 s
-# (humanoid's in 180 s) on this 2-core machine with both cores training,
-# against 12-22 s for the Playground tasks compiled here: together they would add minutes to the
-# suite. ``benchmarks/dmc_speed.py`` runs the same boundary check on every
-# DM Control task and times each at 64 envs.
+# Playground DM Control tasks left to ``benchmarks/dmc_speed.py``, which
+# runs the same boundary check on every DM Control task and times each at
+# 64 envs: their boundary rollouts compiled in 19-85 s (humanoid's in 180 s)
+# on this 2-core machine with both cores training, against 12-20 s for the
+# Playground tasks compiled here, and the suite has no room for them.
 COMPILED_BY_BENCHMARK = (
     "ball_in_cup_catch", "finger_spin", "finger_turn_easy",
     "finger_turn_hard", "fish_swim", "hopper_hop", "hopper_stand",
-    "humanoid_run", "humanoid_stand", "humanoid_walk", "swimmer_swimmer6")
+    "humanoid_run", "humanoid_stand", "humanoid_walk", "point_mass_easy",
+    "reacher_easy", "reacher_hard", "swimmer_swimmer6")
 GENERIC = [name for name in envs.list_tasks() if name not in FAMILY_TESTED
            and name not in SHARED_CLASS and name not in COMPILED_BY_BENCHMARK]
 
