@@ -236,12 +236,25 @@ def test_each_preference_cell_is_tested_against_pebble_s():
   assert p["walker_walk", 50, "mrn"] < 0.01 < p["walker_walk", 100, "mrn"]
 
 
+def _write_finished_cell(root, cell, finals):
+  """A run directory as a finished cell leaves it: its config and one
+  final evaluation per seed (``finals``) at 100k steps."""
+  import json
+  workdir = os.path.join(root, cell.name)
+  os.makedirs(workdir)
+  with open(os.path.join(workdir, "config.json"), "w") as f:
+    json.dump({"algo": cell.algo, "task": cell.task, "seed": 0}, f)
+  with open(os.path.join(workdir, "metrics.csv"), "w") as f:
+    f.write("step,seed,eval/episode_return\n")
+    for seed, value in enumerate(finals):
+      f.write(f"0,{seed},1.0\n100000,{seed},{value}\n")
+
+
 def test_robust_p_values_pair_pebble_of_the_same_teacher(tmp_path,
                                                          monkeypatch):
   """In the report, each method of the noisy-teacher grid is tested against
   PEBBLE's cell of the same task and teacher, not of another teacher's: the
   cells here differ only in teacher and PEBBLE's means differ by teacher."""
-  import json
   from experiments import stats
   cells = [c for c in reproduce.robust_cells() if c.task == "walker_walk"
            and c.teacher in ("oracle", "mistake0.2")]
@@ -253,15 +266,8 @@ def test_robust_p_values_pair_pebble_of_the_same_teacher(tmp_path,
             ("rime", "mistake0.2"): [15.0, 25.0, 40.0],
             ("qpa", "oracle"): [130.0, 90.0, 110.0],
             ("qpa", "mistake0.2"): [10.0, 20.0, 30.0]}  # = PEBBLE's: p = 1
-  for cell in cells:  # a run directory as a finished cell leaves it
-    workdir = os.path.join(tmp_path, cell.name)
-    os.makedirs(workdir)
-    with open(os.path.join(workdir, "config.json"), "w") as f:
-      json.dump({"algo": cell.algo, "task": cell.task, "seed": 0}, f)
-    with open(os.path.join(workdir, "metrics.csv"), "w") as f:
-      f.write("step,seed,eval/episode_return\n")
-      for seed, value in enumerate(finals[cell.algo, cell.teacher]):
-        f.write(f"0,{seed},1.0\n100000,{seed},{value}\n")
+  for cell in cells:
+    _write_finished_cell(tmp_path, cell, finals[cell.algo, cell.teacher])
   monkeypatch.setattr(reproduce, "_plot_figure", lambda *args: None)
   table = reproduce.report(cells, str(tmp_path))
   rows = {}
@@ -296,7 +302,6 @@ def test_a_labels_sweep_cell_is_tested_against_pebble_of_its_own_sweep(
   Figure 4 cells at 100 labels are other run directories with the same task,
   label count and teacher: each MRN cell is tested against the PEBBLE cell
   of its own figure, not the other's seeds."""
-  import json
   from experiments import stats
   cells = [c for c in reproduce.paper_cells() if c.task == "walker_walk"
            and c.algo in ("pebble", "mrn") and c.labels in (0, 100)
@@ -309,14 +314,7 @@ def test_a_labels_sweep_cell_is_tested_against_pebble_of_its_own_sweep(
             "pebble/walker_walk/labels_100": [10.0, 20.0, 30.0],
             "mrn/walker_walk/labels_100": [100.0, 105.0, 125.0]}
   for cell in cells:
-    workdir = os.path.join(tmp_path, cell.name)
-    os.makedirs(workdir)
-    with open(os.path.join(workdir, "config.json"), "w") as f:
-      json.dump({"algo": cell.algo, "task": cell.task, "seed": 0}, f)
-    with open(os.path.join(workdir, "metrics.csv"), "w") as f:
-      f.write("step,seed,eval/episode_return\n")
-      for seed, value in enumerate(finals[cell.name]):
-        f.write(f"0,{seed},1.0\n100000,{seed},{value}\n")
+    _write_finished_cell(tmp_path, cell, finals[cell.name])
   monkeypatch.setattr(reproduce, "_plot_figure", lambda *args: None)
   table = reproduce.report(cells, str(tmp_path))
   p_values = {}
