@@ -92,8 +92,8 @@ def _arguments(env):
           if isinstance(v, (bool, int, float)) or hasattr(v, "__func__")}
 
 
-@pytest.mark.parametrize("name", sorted(dmc_names := [
-    n for n in envs.list_tasks() if envs.get_spec(n).family == "dmc"]))
+@pytest.mark.parametrize("name", [n for n in envs.list_tasks()
+                                  if envs.get_spec(n).family == "dmc"])
 def test_dm_control_tasks_have_the_papers_episodes(name):
   config = envs.task_config(name)
   assert config.episode_length == 1000 and config.action_repeat == 1
