@@ -276,7 +276,8 @@ def _run_subprocess(cell: Cell, suite: str, root: str, workdir: str,
                     core: int | None) -> None:
   """Trains ``cell`` in a child process (``--cell``), pinned to ``core``."""
   cmd = [sys.executable, os.path.abspath(__file__), "--suite", suite,
-         "--root", os.path.dirname(root), "--cell", cell.name]
+         "--root", os.path.dirname(root), "--cell", cell.name,
+         "--num_seeds", str(cell.num_seeds)]
   if core is not None:  # the child pins itself before JAX starts threads
     cmd += ["--core", str(core)]
   os.makedirs(workdir, exist_ok=True)
@@ -460,6 +461,9 @@ def main(argv=None) -> int:
                       "mrn/walker_walk,sac")
   parser.add_argument("--jobs", type=int, default=1,
                       help="cells at a time (each in a process on one core)")
+  parser.add_argument("--num_seeds", type=int, default=None,
+                      help="at most this many seeds per cell (a cut budget "
+                      "cuts seeds before cells)")
   parser.add_argument("--dry_run", action="store_true",
                       help="list the cells and their status, train nothing")
   parser.add_argument("--report_only", action="store_true",
@@ -471,6 +475,8 @@ def main(argv=None) -> int:
     os.sched_setaffinity(0, {args.core})
   if args.jobs < 1:
     parser.error(f"--jobs must be >= 1, got {args.jobs}")
+  if args.num_seeds is not None and args.num_seeds < 1:
+    parser.error(f"--num_seeds must be >= 1, got {args.num_seeds}")
   root = os.path.join(args.root, args.suite)
   cells = SUITES[args.suite]()
   if args.only:
@@ -479,6 +485,9 @@ def main(argv=None) -> int:
     if not cells:
       parser.error(f"--only {args.only!r} matches no cell of the "
                    f"{args.suite} suite")
+  if args.num_seeds:
+    cells = [dataclasses.replace(c, num_seeds=min(c.num_seeds, args.num_seeds))
+             for c in cells]
   if args.cell:  # one cell, in this process (the child of --jobs > 1)
     cell = {c.name: c for c in cells}[args.cell]
     _run_in_process(cell, os.path.join(root, cell.name))

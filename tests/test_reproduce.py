@@ -207,6 +207,8 @@ def test_smoke_suite_trains_reports_and_then_skips(tmp_path, capsys):
     (["--suite", "nope"], "error: argument --suite: invalid choice: 'nope'"),
     (["--suite", "cpu", "--jobs", "0", "--dry_run"],
      "error: --jobs must be >= 1, got 0"),
+    (["--suite", "cpu", "--num_seeds", "0", "--dry_run"],
+     "error: --num_seeds must be >= 1, got 0"),
     ([], "error: the following arguments are required: --suite"),
 ])
 def test_bad_arguments_are_refused(capsys, argv, message):
@@ -326,6 +328,32 @@ def test_a_labels_sweep_cell_is_tested_against_pebble_of_its_own_sweep(
   expected = stats.welch(finals["mrn/walker_walk/labels_100"],
                          finals["pebble/walker_walk/labels_100"]).p
   assert mrn["figure_4"] == f"{expected:.2g}", mrn
+
+
+def test_num_seeds_cuts_each_cell_s_seeds_in_this_process_and_a_child(
+    tmp_path, monkeypatch):
+  """--num_seeds 3 trains the side-by-side cells (5 seeds each) with 3, in
+  this process (--jobs 1) and in the child that --jobs 2 starts per cell."""
+  trained, commands = [], []
+  monkeypatch.setattr(reproduce, "_run_in_process",
+                      lambda cell, workdir: trained.append(cell.num_seeds))
+  monkeypatch.setattr(reproduce, "report", lambda cells, root: "")
+
+  def child(cmd, **kwargs):
+    del kwargs
+    commands.append(cmd)
+    return reproduce.subprocess.CompletedProcess(cmd, 0)
+  monkeypatch.setattr(reproduce.subprocess, "run", child)
+  argv = ["--suite", "side_by_side", "--only", "pebble/walker_walk",
+          "--num_seeds", "3", "--root", str(tmp_path)]
+  assert reproduce.main(argv) == 0
+  assert trained == [3]
+  assert reproduce.main(argv + ["--jobs", "2"]) == 0
+  (cmd,) = commands
+  assert reproduce.main(cmd[2:]) == 0  # the child's own arguments
+  assert trained == [3, 3]
+  assert reproduce.main(argv[:-4] + ["--root", str(tmp_path)]) == 0
+  assert trained == [3, 3, 5]  # no cut
 
 
 def test_one_job_trains_in_the_main_thread(tmp_path, monkeypatch):
