@@ -220,16 +220,18 @@ def probe(config):
 
 
 def demo(config):
-  """The CLI's no-argument run: a few CPU minutes on cheetah_run, 50 labels."""
-  config.task = "cheetah_run"
+  """The CLI's no-argument run: cartpole_swingup, 40k steps, 50 labels, in
+  about 100 s of one CPU core; the true return rises from near 0 (step 0)
+  to a swinging pole."""
+  config.task = "cartpole_swingup"
   config.num_envs = 4
   config.update_to_data = 0.25  # one update per vectorised step
-  config.num_train_steps = 20_000
+  config.num_train_steps = 40_000
   config.num_seed_steps = 1000
   config.unsup.num_unsup_steps = 3000
   config.batch_size = 128
   config.sac.hidden_dim, config.sac.hidden_depth = 128, 2
-  config.eval_frequency = 5000
+  config.eval_frequency = 10_000
   config.num_eval_episodes = 4
   config.reward.hidden_dim = 64
   config.reward.max_feedback = 50
