@@ -7,7 +7,8 @@ The programs: ``NUM_ENVS`` resets from given task vectors and reset keys,
 vmapped, and a ``lax.scan`` of ``CHUNK`` steps from given states, whose
 actions come from the scripted policy, uniform noise, a task-specific probe
 or given open-loop actions, chosen by a traced ``mode``. A rollout runs the
-scan chunk after chunk: ``NUM_STEPS`` for a policy, and only as long as the
+scan chunk after chunk: ``NUM_STEPS`` for a policy (``RANDOM_STEPS`` for the
+uniform noise), and only as long as the
 recording for a replay (the native recordings are 60 steps; all of a
 task's replay in one rollout, ``Rollouts.replay_all``).
 """
@@ -22,6 +23,10 @@ from mrn_jax.envs.metaworld import policies
 
 NUM_ENVS = 12  # the replays: 6 expert and 6 random resets side by side
 NUM_STEPS = 160
+# The random policy's rollouts: long enough to show it does not succeed and
+# stays finite, 3 chunks instead of 8 (each chunk of window-open's program
+# runs 3.5 s at 12 envs).
+RANDOM_STEPS = 60
 CHUNK = 20  # steps per call of the compiled scan; NUM_STEPS is a multiple
 SCRIPTED, RANDOM, PROBE, OPEN_LOOP = 0, 1, 2, 3
 TASKS = ("button-press", "drawer-open", "window-open", "door-open",
@@ -119,7 +124,8 @@ class Rollouts:
       return self._cache[cache_key]
     vectors = self.task_vectors(seed) if task_vectors is None else task_vectors
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), NUM_ENVS + 1)
-    given = (jnp.zeros((NUM_STEPS, NUM_ENVS, 4)) if open_loop is None
+    steps = RANDOM_STEPS if mode == RANDOM else NUM_STEPS
+    given = (jnp.zeros((steps, NUM_ENVS, 4)) if open_loop is None
              else jnp.asarray(open_loop, jnp.float32))
     obs0, (obs, reward, success) = self._rollout(vectors, keys[1:], keys[0],
                                                  mode, given)

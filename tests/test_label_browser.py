@@ -265,7 +265,7 @@ def _label_shown_pairs(driver, actions):
       _press(driver, action)
 
 
-def test_a_tiny_walker_run_is_labelled_in_the_page_and_resumes_from_the_log(
+def test_a_tiny_cartpole_run_is_labelled_in_the_page_and_resumes_from_the_log(
     driver, tmp_path):
   """reward.teacher='human' on a real run: the trainer renders its queries,
   the page labels both sessions (clicks and keys, one skip), the labels
@@ -279,9 +279,9 @@ def test_a_tiny_walker_run_is_labelled_in_the_page_and_resumes_from_the_log(
   from mrn_jax import checkpoint, train
 
   config = pebble.get_config("tiny")  # 5 pairs per session
-  # walker_walk: its programs compile in about 2/3 of cheetah_run's time
-  # (whose reset runs 200 physics steps).
-  config.task = "walker_walk"
+  # cartpole_swingup: its programs compile faster than any other rendered
+  # task's (the test ran 150 s on walker_walk, 2/3 of cheetah_run's time).
+  config.task = "cartpole_swingup"
   config.reward.teacher = "human"
   config.num_seed_steps = config.unsup.num_unsup_steps = 250
   config.reward.num_interact = 250
