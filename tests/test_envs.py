@@ -39,9 +39,9 @@ SHARED_CLASS = {
 }
 # Playground DM Control tasks left to ``benchmarks/dmc_speed.py``, which
 # runs the same boundary check on every DM Control task and times each at
-# 64 envs: their boundary rollouts compiled in 19-85 s (humanoid's in 180 s)
-# on this 2-core machine with both cores training, against 12-20 s for the
-# Playground tasks compiled here, and the suite has no room for them.
+# 64 envs: their boundary rollouts compiled in 9-98 s on one core with the
+# other training (humanoid's 76-98 s; docs/configs.md lists them), and
+# together they would add about 10 minutes to the suite.
 COMPILED_BY_BENCHMARK = (
     "ball_in_cup_catch", "finger_spin", "finger_turn_easy",
     "finger_turn_hard", "fish_swim", "hopper_hop", "hopper_stand",
