@@ -95,6 +95,9 @@ def test_the_report_compares_each_step_and_adds_up_wall_times(tmp_path):
   _official_run(official, "walker_walk", "pebble", 2, [25, 220, 500], 3600)
   _official_run(official, "walker_walk", "mrn", 1, [5, 50, 80], 4000,
                 finished=False)
+  # mrn-reproduce's report beside the cells, as it writes it.
+  (ours / "results.md").write_text("| suite |\n")
+  (ours / "walker_walk.png").write_bytes(b"\x89PNG")
   rows = side.table(side.our_runs(str(ours)),
                     side.official_runs(str(official)), (20_000, 50_000))
   by = {(r["method"], r["step"]): r for r in rows}

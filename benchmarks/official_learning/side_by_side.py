@@ -69,9 +69,12 @@ def _wall_s(workdir: str) -> float | None:
 
 def our_runs(root: str) -> dict:
   """``{(task, method): {"curves": {seed: (steps, values)}, "wall_s": [one
-  per run], "seeds_per_run": n}}`` of every cell under ``root``."""
+  per run], "seeds_per_run": n}}`` of every cell under ``root`` (its files,
+  such as the report ``mrn-reproduce`` writes there, are passed over)."""
   out = {}
   for algo in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+    if not os.path.isdir(os.path.join(root, algo)):
+      continue
     for task in sorted(os.listdir(os.path.join(root, algo))):
       workdir = os.path.join(root, algo, task)
       if not os.path.isfile(os.path.join(workdir, "metrics.csv")):
