@@ -7,7 +7,6 @@ random and probe rollouts are modes of it.
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
