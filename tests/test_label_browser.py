@@ -279,8 +279,8 @@ def test_a_tiny_cartpole_run_is_labelled_in_the_page_and_resumes_from_the_log(
   from mrn_jax import checkpoint, train
 
   config = pebble.get_config("tiny")  # 5 pairs per session
-  # cartpole_swingup: its programs compile faster than any other rendered
-  # task's (the test ran 150 s on walker_walk, 2/3 of cheetah_run's time).
+  # cartpole_swingup: the test ran 116 s on it against 150 s on walker_walk
+  # (whose programs compile in 2/3 of cheetah_run's time).
   config.task = "cartpole_swingup"
   config.reward.teacher = "human"
   config.num_seed_steps = config.unsup.num_unsup_steps = 250

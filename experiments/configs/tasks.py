@@ -221,8 +221,8 @@ def probe(config):
 
 def demo(config):
   """The CLI's no-argument run: cartpole_swingup, 40k steps, 50 labels, in
-  about 100 s of one CPU core; the true return rises from near 0 (step 0)
-  to a swinging pole."""
+  about 2 minutes of one CPU core with compiling; the true return rises
+  from near 0 at step 0 as the policy learns to swing the pole."""
   config.task = "cartpole_swingup"
   config.num_envs = 4
   config.update_to_data = 0.25  # one update per vectorised step
