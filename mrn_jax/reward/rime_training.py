@@ -21,12 +21,6 @@ from mrn_jax.reward import model, rime, training
 from mrn_jax.reward.preferences import PreferenceDataset
 
 
-def _shuffled_slots(key: jax.Array, kept: jax.Array) -> jax.Array:
-  """(S,) int: the kept slots in random order, then the others."""
-  u = jnp.where(kept, jax.random.uniform(key, kept.shape), 2.0)
-  return jnp.argsort(u)
-
-
 def make_rime_trainer(optimizer: optax.GradientTransformation, *,
                       max_epochs: int, batch_size: int = 128,
                       min_epochs: int = 15, stop_accuracy: float = 0.98,
@@ -90,29 +84,10 @@ def make_rime_trainer(optimizer: optax.GradientTransformation, *,
       threshold = rime.lower_threshold(filters.kl, beta, alpha=alpha)
       label = rime.training_labels(dataset.label, flipped)
       kept = jnp.concatenate([trusted, flipped])  # slot s is pair s mod C
-      n_kept = kept.sum()
-      order = jax.vmap(_shuffled_slots, in_axes=(0, None))(
-          jax.random.split(shuffle_key, members), kept)
       factor = rime.warmup_factor(filters.epochs, warmup_epochs)
-
-      def minibatch(b, inner):
-        params, opt_state, loss_sum, correct_sum = inner
-        position = b * batch_size + jnp.arange(batch_size)
-        mask = position < n_kept
-        slot = jnp.take(order, position, axis=1, mode="clip")  # (M, bs)
-        index = jnp.where(mask[None], slot % capacity, 0)
-        mask = jnp.broadcast_to(mask, (members, batch_size))
-        batch = (dataset.obs0[index], dataset.action0[index],
-                 dataset.obs1[index], dataset.action1[index], label[index],
-                 mask)
-        params, opt_state, (loss, correct) = step(params, opt_state, factor,
-                                                  *batch)
-        return params, opt_state, loss_sum + loss, correct_sum + correct
-
-      n_batches = (n_kept + batch_size - 1) // batch_size
-      zeros = jnp.zeros((members,))
-      params, opt_state, loss_sum, correct_sum = jax.lax.fori_loop(
-          0, n_batches, minibatch, (params, opt_state, zeros, zeros))
+      params, opt_state, loss, accuracy = training.epoch_pass(
+          lambda p, o, *batch: step(p, o, factor, *batch), params,
+          opt_state, dataset, label, kept, shuffle_key, batch_size)
       filters = filters.replace(kl=rime.update_kl_stats(filters.kl, kl,
                                                         trusted),
                                 epochs=filters.epochs + 1)
@@ -120,9 +95,8 @@ def make_rime_trainer(optimizer: optax.GradientTransformation, *,
               "reward/flipped": flipped.sum().astype(jnp.float32),
               "reward/kl_threshold": threshold,
               "reward/lr_factor": factor}
-      return (params, opt_state, filters, key, n_epochs + 1,
-              loss_sum / jnp.maximum(n_batches, 1),
-              correct_sum / jnp.maximum(n_kept, 1), info)
+      return (params, opt_state, filters, key, n_epochs + 1, loss, accuracy,
+              info)
 
     def keep_going(carry):
       n_epochs, accuracy = carry[4], carry[6]

@@ -34,11 +34,9 @@ RewardTrainer = Callable[
     tuple[model.RewardLearnerState, dict]]
 
 
-def _shuffled_prefix(key: jax.Array, count: jax.Array,
-                     capacity: int) -> jax.Array:
-  """(capacity,) int: a random permutation of [0, count), then the rest."""
-  u = jax.random.uniform(key, (capacity,))
-  u = jnp.where(jnp.arange(capacity) < count, u, 2.0)
+def shuffled_slots(key: jax.Array, kept: jax.Array) -> jax.Array:
+  """(S,) int: the kept slots in random order, then the others."""
+  u = jnp.where(kept, jax.random.uniform(key, kept.shape), 2.0)
   return jnp.argsort(u)
 
 
@@ -61,6 +59,54 @@ def member_losses(params, obs0, action0, obs1, action1, label, mask):
   correct = jnp.sum(
       jnp.where(mask, losses.preference_accuracy(logits, label), 0.0), -1)
   return loss, correct
+
+
+def epoch_pass(step, params, opt_state, dataset: PreferenceDataset,
+               label: jax.Array, kept: jax.Array, key: jax.Array,
+               batch_size: int):
+  """One epoch over the kept slots: every member its own shuffle of them,
+  minibatch b of every member stacked into one ``step`` (the last minibatch
+  partial).
+
+  Args:
+    step: ``step(params, opt_state, obs0, action0, obs1, action1, label,
+      mask) -> (params, opt_state, (loss (M,), correct (M,)))``.
+    params, opt_state: the ensemble's parameters and optimizer state.
+    dataset: the preference dataset; slot s holds its pair s mod capacity.
+    label: (capacity,) the labels to train on.
+    kept: (S,) bool, the slots this epoch trains on (S a multiple of the
+      capacity).
+    key: the shuffle's PRNG key.
+    batch_size: minibatch size (at most the capacity).
+
+  Returns:
+    ``(params, opt_state, loss (M,), accuracy (M,))``: each member's mean
+    loss over the minibatches and its accuracy over the kept slots.
+  """
+  members = model.ensemble_size(params)
+  capacity = dataset.capacity
+  n_kept = kept.sum()
+  order = jax.vmap(shuffled_slots, in_axes=(0, None))(
+      jax.random.split(key, members), kept)
+
+  def minibatch(b, carry):
+    params, opt_state, loss_sum, correct_sum = carry
+    position = b * batch_size + jnp.arange(batch_size)
+    mask = position < n_kept
+    slot = jnp.take(order, position, axis=1, mode="clip")  # (M, bs)
+    index = jnp.where(mask[None], slot % capacity, 0)  # never an unused slot.
+    mask = jnp.broadcast_to(mask, (members, batch_size))
+    params, opt_state, (loss, correct) = step(
+        params, opt_state, dataset.obs0[index], dataset.action0[index],
+        dataset.obs1[index], dataset.action1[index], label[index], mask)
+    return params, opt_state, loss_sum + loss, correct_sum + correct
+
+  n_batches = (n_kept + batch_size - 1) // batch_size
+  zeros = jnp.zeros((members,))
+  params, opt_state, loss_sum, correct_sum = jax.lax.fori_loop(
+      0, n_batches, minibatch, (params, opt_state, zeros, zeros))
+  return (params, opt_state, loss_sum / jnp.maximum(n_batches, 1),
+          correct_sum / jnp.maximum(n_kept, 1))
 
 
 def make_reward_trainer(optimizer: optax.GradientTransformation, *,
@@ -90,38 +136,23 @@ def make_reward_trainer(optimizer: optax.GradientTransformation, *,
 
   update = gradients.gradient_update(summed_loss, optimizer, has_aux=True)
 
+  def step(params, opt_state, *batch):
+    (_, aux), params, opt_state, _ = update(params, opt_state, *batch)
+    return params, opt_state, aux
+
   def train(state: model.RewardLearnerState, dataset: PreferenceDataset,
             key: jax.Array):
     members = model.ensemble_size(state.params)
-    capacity = dataset.capacity
-    batch_size = min(batch_size_max, capacity)  # no padded rows if cap < 128
+    batch_size = min(batch_size_max, dataset.capacity)  # no padded rows
     count = dataset.count
-    n_batches = (count + batch_size - 1) // batch_size
-
-    def minibatch(b, carry):
-      params, opt_state, order, loss_sum, correct_sum = carry
-      position = b * batch_size + jnp.arange(batch_size)
-      mask = position < count
-      index = jnp.take(order, position, axis=1, mode="clip")  # (M, bs)
-      index = jnp.where(mask[None], index, 0)  # never an unused slot.
-      mask = jnp.broadcast_to(mask, (members, batch_size))
-      batch = (dataset.obs0[index], dataset.action0[index],
-               dataset.obs1[index], dataset.action1[index],
-               dataset.label[index], mask)
-      (_, (loss, correct)), params, opt_state, _ = update(params, opt_state,
-                                                          *batch)
-      return (params, opt_state, order, loss_sum + loss, correct_sum + correct)
+    stored = jnp.arange(dataset.capacity) < count
 
     def epoch(carry):
       params, opt_state, key, n_epochs, _, _ = carry
       key, shuffle_key = jax.random.split(key)
-      order = jax.vmap(_shuffled_prefix, in_axes=(0, None, None))(
-          jax.random.split(shuffle_key, members), count, capacity)
-      zeros = jnp.zeros((members,))
-      params, opt_state, _, loss_sum, correct_sum = jax.lax.fori_loop(
-          0, n_batches, minibatch, (params, opt_state, order, zeros, zeros))
-      accuracy = correct_sum / jnp.maximum(count, 1)
-      loss = loss_sum / jnp.maximum(n_batches, 1)
+      params, opt_state, loss, accuracy = epoch_pass(
+          step, params, opt_state, dataset, dataset.label, stored,
+          shuffle_key, batch_size)
       return params, opt_state, key, n_epochs + 1, loss, accuracy
 
     def keep_going(carry):
