@@ -29,7 +29,15 @@ def test_sac_learns_the_probe(tmp_path):
   config = _probe(sac, num_train_steps=3000, eval_frequency=3000,
                   num_seed_steps=200)
   final = train.train(config, str(tmp_path))
-  first = float(_rows(str(tmp_path))[0]["eval/episode_return"])
+  rows = _rows(str(tmp_path))
+  first = float(rows[0]["eval/episode_return"])
+  # The updates saw the probe's true reward, minus the distance to the goal.
+  updated = [r for r in rows if _value(r, "training/critic_loss") is not None]
+  seen = [_value(r, "training/batch_reward") for r in updated]
+  assert len(updated) > 20 and all(-3 < r < 0 for r in seen), seen
+  assert all(_value(r, "training/batch_reward_std") > 0 for r in updated)
+  assert not any(_value(r, "training/batch_reward") for r in rows
+                 if r not in updated)  # none in the seed steps' rows
   # A random-init policy loses ≈ 0.5–1 per step; the learnt one homes in.
   assert final["eval/episode_return"] > first + 10, (first, final)
   assert final["eval/episode_return"] > -15
@@ -91,6 +99,12 @@ def test_pbrl_run_learns_and_spends_exactly_its_label_budget(tmp_path, module):
   assert _value(rows[11], "pbrl/accuracy") is None  # budget spent: no session
   intrinsic = [_value(r, "training/intrinsic_reward") for r in rows[1:3]]
   assert not intrinsic[0] and intrinsic[1] > 0  # seed, then the unsup phase
+  # The reward the SAC updates saw: the intrinsic one in the unsupervised
+  # phase, then r̂ (a tanh, in [-1, 1]) from the first session on.
+  seen = [_value(r, "training/batch_reward") for r in rows[1:]]
+  assert seen[0] is None and seen[1] == pytest.approx(intrinsic[1], rel=1e-5)
+  assert all(-1 <= r <= 1 for r in seen[2:]), seen
+  assert all(_value(r, "training/batch_reward_std") > 0 for r in rows[3:])
   if module is mrn:
     meta_steps = [_value(r, "meta/steps") or 0 for r in rows[1:]]
     # N = 50: a bilevel step at every multiple of 50 after the first session

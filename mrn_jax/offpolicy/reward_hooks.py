@@ -47,7 +47,16 @@ from mrn_jax import chunks, hybrid_replay, meta, replay, reward
 from mrn_jax.offpolicy import unsup_rewards
 from mrn_jax.reward_phases import NoRewardLearning, PbRLState, RewardPhases
 
-__all__ = ["PbRLState", "PbRLPhases", "TrueReward", "bilevel_sac_step"]
+__all__ = ["PbRLState", "PbRLPhases", "TrueReward", "batch_reward_metrics",
+           "bilevel_sac_step"]
+
+
+def batch_reward_metrics(reward_seen: jax.Array) -> dict:
+  """The mean and std over a batch of the reward a SAC update saw (true,
+  intrinsic or learned; the official scripts log the mean as
+  ``batch_reward``)."""
+  return {"training/batch_reward": reward_seen.mean(),
+          "training/batch_reward_std": reward_seen.std()}
 
 
 class TrueReward(NoRewardLearning):
@@ -104,7 +113,8 @@ def bilevel_sac_step(sac, reward_optimizer, reward_params, reward_opt_state,
   sac_state, sac_metrics = sac.critic_step(sac_state, real, critic_key)
   sac_state, sac_metrics = sac.finish_update(sac_state, real.obs, actor_key,
                                              sac_metrics)
-  return params, opt_state, sac_state, {**sac_metrics, **metrics}
+  return params, opt_state, sac_state, {
+      **sac_metrics, **metrics, **batch_reward_metrics(real.reward)}
 
 
 class PbRLPhases(RewardPhases):
@@ -259,7 +269,7 @@ class PbRLPhases(RewardPhases):
       sac_state, metrics = self.sac.update(
           sac_state, batch._replace(reward=rewards), update_key)
       return (sac_state, stats, learner), {
-          **metrics, **unsup_metrics,
+          **metrics, **unsup_metrics, **batch_reward_metrics(rewards),
           "training/intrinsic_reward": rewards.mean()}
 
     # RIME's warm start writes the reward learner; the others leave it out.

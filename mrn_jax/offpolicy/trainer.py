@@ -171,7 +171,9 @@ class Trainer(RunSetup):
                   batch_reward: Callable | None = None):
     """``num_updates`` (default :attr:`updates_per_step`) ordinary SAC updates;
     with ``batch_reward(batch)``, on that reward instead of the stored
-    one."""
+    one. Beside SAC's metrics, the mean and std over the batch of the reward
+    the updates saw (``training/batch_reward``, ``training/batch_reward_std``).
+    """
     cfg = self.config
 
     def one(sac_state, k):
@@ -180,7 +182,8 @@ class Trainer(RunSetup):
                             cfg.sac.discount, use_true_reward)
       if batch_reward is not None:
         batch = batch._replace(reward=batch_reward(batch))
-      return self.sac.update(sac_state, batch, update_key)
+      sac_state, metrics = self.sac.update(sac_state, batch, update_key)
+      return sac_state, {**metrics, **reward_hooks.batch_reward_metrics(batch.reward)}
 
     keys = jax.random.split(key, num_updates or self.updates_per_step)
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
