@@ -115,6 +115,14 @@ def test_task_resets_and_steps_without_nan(name):
                                                             NUM_ENVS)
   episode_checks.assert_episode_boundaries(record, length)
   assert float(np.abs(obs[length - 2] - first).max()) > 0  # the physics moves
+  if name == "walker_walk":
+    # dm_control's walker observes the torso's height (its z position)
+    # after the 14 orientations: 1.3 m at every reset, where the root's
+    # slide starts at 0. Playground's walker puts the torso's zz orientation
+    # (a cosine) there.
+    np.testing.assert_allclose(first[:, 14], 1.3, rtol=1e-6)
+    height = obs[..., 14]
+    assert float(height.max()) > 1.0 and float(height.min()) > 0.0
 
 
 # The family-tested tasks' own rollouts start from a reset and stay inside one

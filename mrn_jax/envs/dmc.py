@@ -6,11 +6,37 @@ Playground's ``dm_control_suite.load``. Action repeat 1 and 1000-step
 episodes, as in the paper; Playground's control time steps are
 dm_control's. Playground's default MJX implementation (Warp) is replaced by
 the registry's per-backend choice.
+
+The walker tasks observe what dm_control's walker observes: Playground's
+walker puts the torso's zz orientation where dm_control puts the torso's
+height (its z position), so its agent never sees the height the reward is
+made of (:class:`DmControlWalker`).
 """
 
+import jax
+import jax.numpy as jp
 from mujoco_playground._src import dm_control_suite
+from mujoco_playground._src.dm_control_suite import walker
 
 from mrn_jax.envs import registry
+
+
+class DmControlWalker(walker.PlanarWalker):
+  """Playground's planar walker with dm_control's observation (24 values):
+  each body's xx and xz orientation (14), the torso's height, i.e. its z
+  position (dm_control's ``torso_height``), and the joint velocities (9).
+  Playground observes the torso's zz orientation there instead, which on a
+  planar walker equals the torso's xx entry."""
+
+  def _get_obs(self, data, info) -> jax.Array:
+    del info  # Unused.
+    return jp.concatenate([data.xmat[1:, [0, 0], [0, 2]].ravel(),
+                           data.xpos[self._torso_id, 2:3], data.qvel])
+
+
+# Playground's walker tasks and their move speeds (as Playground registers them).
+WALKER_SPEEDS = {"WalkerStand": 0.0, "WalkerWalk": walker.WALK_SPEED,
+                 "WalkerRun": walker.RUN_SPEED}
 
 # Our name (the official code's dm_control domain and task): Playground's.
 PLAYGROUND_NAMES = {
@@ -55,6 +81,9 @@ def _default_config(playground_name):
 
 def _env_class(playground_name):
   def env_class(config):
+    if playground_name in WALKER_SPEEDS:
+      return DmControlWalker(move_speed=WALKER_SPEEDS[playground_name],
+                             config=config)
     return dm_control_suite.load(playground_name, config=config)
   return env_class
 
