@@ -36,8 +36,8 @@ def test_sac_learns_the_probe(tmp_path):
   seen = [_value(r, "training/batch_reward") for r in updated]
   assert len(updated) > 20 and all(-3 < r < 0 for r in seen), seen
   assert all(_value(r, "training/batch_reward_std") > 0 for r in updated)
-  assert not any(_value(r, "training/batch_reward") for r in rows
-                 if r not in updated)  # none in the seed steps' rows
+  assert all(_value(r, "training/batch_reward") is None for r in rows
+             if r not in updated)  # none in the seed steps' rows
   # A random-init policy loses ≈ 0.5–1 per step; the learnt one homes in.
   assert final["eval/episode_return"] > first + 10, (first, final)
   assert final["eval/episode_return"] > -15

@@ -34,10 +34,6 @@ class DmControlWalker(walker.PlanarWalker):
                            data.xpos[self._torso_id, 2:3], data.qvel])
 
 
-# Playground's walker tasks and their move speeds (as Playground registers them).
-WALKER_SPEEDS = {"WalkerStand": 0.0, "WalkerWalk": walker.WALK_SPEED,
-                 "WalkerRun": walker.RUN_SPEED}
-
 # Our name (the official code's dm_control domain and task): Playground's.
 PLAYGROUND_NAMES = {
     "acrobot_swingup": "AcrobotSwingup",
@@ -81,10 +77,12 @@ def _default_config(playground_name):
 
 def _env_class(playground_name):
   def env_class(config):
-    if playground_name in WALKER_SPEEDS:
-      return DmControlWalker(move_speed=WALKER_SPEEDS[playground_name],
-                             config=config)
-    return dm_control_suite.load(playground_name, config=config)
+    env = dm_control_suite.load(playground_name, config=config)
+    if type(env) is walker.PlanarWalker:
+      # Playground builds it with its task's move speed; only the
+      # observation changes, so the subclass adds no state of its own.
+      env.__class__ = DmControlWalker
+    return env
   return env_class
 
 

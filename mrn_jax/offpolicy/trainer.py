@@ -183,7 +183,8 @@ class Trainer(RunSetup):
       if batch_reward is not None:
         batch = batch._replace(reward=batch_reward(batch))
       sac_state, metrics = self.sac.update(sac_state, batch, update_key)
-      return sac_state, {**metrics, **reward_hooks.batch_reward_metrics(batch.reward)}
+      return sac_state, {
+          **metrics, **reward_hooks.batch_reward_metrics(batch.reward)}
 
     keys = jax.random.split(key, num_updates or self.updates_per_step)
     sac_state, metrics = jax.lax.scan(one, ts.sac, keys)
