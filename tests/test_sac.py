@@ -98,6 +98,37 @@ def test_bootstrap_and_alpha_loss(tiny):
                              expected, rtol=1e-5)
 
 
+def _primitives(jaxpr):
+  """Every primitive's name in a closed jaxpr, its sub-jaxprs included."""
+  names = set()
+  for eqn in jaxpr.jaxpr.eqns:
+    names.add(eqn.primitive.name)
+    for sub in jax.core.jaxprs_in_params(eqn.params):
+      names |= _primitives(jax.extend.core.ClosedJaxpr(sub, ()))
+  return names
+
+
+def test_actor_loss_min_over_heads_sends_its_gradient_to_one_head(tiny):
+  """The actor's min over Q heads: the value of ``q.min(0)``, its gradient a
+  one-hot on the smallest head (the first at a tie), and no ``reduce_min`` in
+  the actor's gradient: that primitive's gradient divides by how many heads
+  equal the minimum, and in a 2-seed MRN chunk XLA rounded the heads and
+  their minimum differently, so the count was 0 and the actor went NaN."""
+  q = jnp.array([[1.0, 2.0, 3.0, 5.0], [0.5, 2.0, 4.0, -1.0]])
+  np.testing.assert_array_equal(networks.min_over_heads(q), q.min(0))
+  grad = jax.grad(lambda q: (networks.min_over_heads(q) * jnp.arange(
+      1.0, 5.0)).sum())(q)
+  np.testing.assert_array_equal(grad, [[0, 2, 3, 0], [1, 0, 0, 4]])
+  agent, state = tiny
+  obs = jnp.ones((4, 2))
+  jaxpr = jax.make_jaxpr(jax.grad(lambda p: agent.actor_loss(
+      p, state.critic_params, state.log_alpha, obs,
+      jax.random.PRNGKey(0))[0]))(state.actor_params)
+  names = _primitives(jaxpr)
+  assert "dot_general" in names  # the walk sees the networks
+  assert "reduce_min" not in names, sorted(names)
+
+
 def test_bootstrap_is_zero_not_nan_at_a_nonfinite_terminal_state(tiny):
   agent, state = tiny
   next_obs = jnp.array([[jnp.nan, 0.0], [1.0, 1.0], [jnp.inf, 2.0]])

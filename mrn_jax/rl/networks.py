@@ -171,6 +171,20 @@ class Critic(nn.Module):
                  self.matmul_dtype)(x)[..., 0]
 
 
+def min_over_heads(q):
+  """The smallest Q head, ``q.min(axis=0)``, with its gradient sent to that
+  head alone (the lowest index at a tie).
+
+  Not ``jnp.min``: its gradient divides by the number of heads equal to the
+  minimum, and inside a large jitted program XLA may compute the heads and
+  their minimum in different fusions that round differently, so no head
+  equals it, the count is 0 and the gradient 0/0 = NaN (seen in the actor's
+  update of a 2-seed MRN run).
+  """
+  index = jnp.argmin(q, axis=0)
+  return jnp.take_along_axis(q, index[None], axis=0)[0]
+
+
 def sample_tanh_gaussian(key, mean, log_std):
   """Reparameterised sample of tanh(N(mean, std)) and its log-probability.
 

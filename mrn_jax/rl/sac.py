@@ -161,7 +161,7 @@ class SAC:
 
   def actor_loss(self, actor_params, critic_params, log_alpha, obs, key):
     action, log_prob = self.sample_action(actor_params, obs, key)
-    q = self.critic_apply(critic_params, obs, action).min(axis=0)
+    q = networks.min_over_heads(self.critic_apply(critic_params, obs, action))
     alpha = jax.lax.stop_gradient(jnp.exp(log_alpha))
     return (alpha * log_prob - q).mean(), log_prob
 
