@@ -24,6 +24,7 @@ import shutil
 import tempfile
 
 import jax
+import jax.extend
 import pytest
 
 from mrn_jax import xla_flags
@@ -38,6 +39,20 @@ def xla_flags_with_devices(count: int) -> str:
   return " ".join(filter(None, [
       os.environ.get("XLA_FLAGS"),
       f"--xla_force_host_platform_device_count={count}"]))
+
+
+def equations(jaxpr):
+  """Every equation of a jaxpr (open or closed), those of its sub-jaxprs
+  (scan, cond, pjit bodies...) included."""
+  for eqn in getattr(jaxpr, "jaxpr", jaxpr).eqns:
+    yield eqn
+    for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+      yield from equations(sub)
+
+
+def primitive_names(jaxpr) -> set[str]:
+  """The names of the primitives anywhere in a jaxpr (:func:`equations`)."""
+  return {eqn.primitive.name for eqn in equations(jaxpr)}
 
 
 CACHE_ENV = "MRN_TEST_XLA_CACHE"

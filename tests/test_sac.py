@@ -3,12 +3,13 @@
 import functools
 
 import jax
-import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mrn_jax.rl import networks, sac as sac_lib
+
+import conftest
 
 # Module-scoped fixtures: keep this file on one xdist worker.
 pytestmark = pytest.mark.xdist_group("sac")
@@ -98,16 +99,6 @@ def test_bootstrap_and_alpha_loss(tiny):
                              expected, rtol=1e-5)
 
 
-def _primitives(jaxpr):
-  """Every primitive's name in a closed jaxpr, its sub-jaxprs included."""
-  names = set()
-  for eqn in jaxpr.jaxpr.eqns:
-    names.add(eqn.primitive.name)
-    for sub in jax.core.jaxprs_in_params(eqn.params):
-      names |= _primitives(jax.extend.core.ClosedJaxpr(sub, ()))
-  return names
-
-
 def test_actor_loss_min_over_heads_sends_its_gradient_to_one_head(tiny):
   """The actor's min over Q heads: the value of ``q.min(0)``, its gradient a
   one-hot on the smallest head (the first at a tie), and no ``reduce_min`` in
@@ -124,7 +115,7 @@ def test_actor_loss_min_over_heads_sends_its_gradient_to_one_head(tiny):
   jaxpr = jax.make_jaxpr(jax.grad(lambda p: agent.actor_loss(
       p, state.critic_params, state.log_alpha, obs,
       jax.random.PRNGKey(0))[0]))(state.actor_params)
-  names = _primitives(jaxpr)
+  names = conftest.primitive_names(jaxpr)
   assert "dot_general" in names  # the walk sees the networks
   assert "reduce_min" not in names, sorted(names)
 
@@ -245,17 +236,9 @@ def test_bf16_critic_is_the_f32_critic_within_bf16_rounding():
 
 def _dot_dtypes(fn, *args):
   """(lhs dtype, rhs dtype) of every dot_general in ``fn``'s jaxpr."""
-  found = []
-
-  def visit(jaxpr):
-    for eqn in jaxpr.eqns:
-      if eqn.primitive.name == "dot_general":
-        found.append(tuple(v.aval.dtype.name for v in eqn.invars))
-      for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-        visit(sub)
-
-  visit(jax.make_jaxpr(fn)(*args).jaxpr)
-  return found
+  return [tuple(v.aval.dtype.name for v in eqn.invars)
+          for eqn in conftest.equations(jax.make_jaxpr(fn)(*args))
+          if eqn.primitive.name == "dot_general"]
 
 
 def test_bf16_dense_backward_input_gradient_in_bf16_weight_gradient_in_f32():

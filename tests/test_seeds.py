@@ -4,7 +4,6 @@ separate run of that seed."""
 import os
 
 import jax
-import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -196,17 +195,6 @@ def test_seed_and_env_axes_over_two_devices_match_one_device(seeds_runs,
           _close(seed_two[key], value, f"{name}: {key}")
 
 
-def _has_cond(jaxpr) -> bool:
-  """Whether a ``cond`` primitive is anywhere in the (closed) jaxpr."""
-  for eqn in jaxpr.eqns:
-    if eqn.primitive.name == "cond":
-      return True
-    for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-      if _has_cond(sub):
-        return True
-  return False
-
-
 def test_auto_reset_stays_a_cond_under_the_seed_vmap_and_matches_each_seed():
   # The seeded trainer's env: its reset decision is shared over the seeds,
   # so under their vmap the reset is a cond, not a select that runs the
@@ -226,9 +214,10 @@ def test_auto_reset_stays_a_cond_under_the_seed_vmap_and_matches_each_seed():
   actions = jax.random.uniform(jax.random.PRNGKey(1),
                                (14, NUM_SEEDS, c.num_envs, 2), minval=-1)
   seeded_step = jax.vmap(env.step, axis_name=seeds.SEED_AXIS)
-  assert _has_cond(jax.make_jaxpr(seeded_step)(stacked, actions[0]).jaxpr)
-  assert not _has_cond(jax.make_jaxpr(jax.vmap(plain.step))(
-      stacked, actions[0]).jaxpr)  # the select the shared axis avoids
+  assert "cond" in conftest.primitive_names(
+      jax.make_jaxpr(seeded_step)(stacked, actions[0]))
+  assert "cond" not in conftest.primitive_names(jax.make_jaxpr(
+      jax.vmap(plain.step))(stacked, actions[0]))  # the select it avoids
   seeded_step, alone = jax.jit(seeded_step), jax.jit(plain.step)
   dones = []
   for t in range(14):
