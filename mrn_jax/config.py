@@ -122,6 +122,12 @@ def validate(config) -> None:
     task_config = registry.task_config(task, **dict(config.env_overrides))
   except ValueError as e:
     raise ConfigError(f"config.env_overrides: {e}") from None
+  if "physics_options" in task_config:
+    from mrn_jax.envs import dmc  # pylint: disable=import-outside-toplevel
+    _check(task_config.physics_options in dmc.PHYSICS_OPTIONS,
+           "env_overrides.physics_options",
+           f"{task_config.physics_options!r} is not one of "
+           f"{', '.join(dmc.PHYSICS_OPTIONS)}")
   if "num_seeds" in config:
     _positive_int(config, "num_seeds")
   if "num_devices" in config:

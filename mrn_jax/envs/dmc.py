@@ -11,10 +11,19 @@ The walker tasks observe what dm_control's walker observes: Playground's
 walker puts the torso's zz orientation where dm_control puts the torso's
 height (its z position), so its agent never sees the height the reward is
 made of (:class:`DmControlWalker`).
+
+Physics options (``config.physics_options``): Playground's copies of the
+models run MuJoCo's solver for a few iterations and turn implicit joint
+damping in the Euler step off. dm_control's walker and cheetah keep MuJoCo's
+defaults, and a policy trained on ours succeeds where it fails under
+Playground's options (benchmarks/dmc_reference, docs/results.md), so those
+tasks take dm_control's options: :data:`DM_CONTROL_PHYSICS`.
 """
 
 import jax
 import jax.numpy as jp
+import mujoco
+from mujoco import mjx
 from mujoco_playground._src import dm_control_suite
 from mujoco_playground._src.dm_control_suite import walker
 
@@ -64,28 +73,58 @@ PLAYGROUND_NAMES = {
 }
 
 
-def _default_config(playground_name):
+# What dm_control's models keep (MuJoCo's defaults): the solver's iterations
+# and line-search iterations, and implicit joint damping in the Euler step.
+DM_CONTROL_PHYSICS = {"iterations": 100, "ls_iterations": 50,
+                      "euler_damping": True}
+# Tasks that step with DM_CONTROL_PHYSICS by default; the others keep the
+# options of Playground's model, whose effect was not measured against
+# dm_control.
+DM_CONTROL_PHYSICS_TASKS = ("walker_walk", "walker_run", "walker_stand",
+                            "cheetah_run")
+PHYSICS_OPTIONS = ("dm_control", "playground")
+
+
+def _default_config(name, playground_name):
   def default_config():
     config = dm_control_suite.get_default_config(playground_name)
     with config.unlocked():
       config.episode_length = 1000
       config.action_repeat = 1
       config.impl = registry.default_impl()
+      # 'dm_control': DM_CONTROL_PHYSICS; 'playground': the options of
+      # Playground's model (few solver iterations, no Euler damping).
+      config.physics_options = ("dm_control" if name in
+                                DM_CONTROL_PHYSICS_TASKS else "playground")
     return config
   return default_config
 
 
+def set_dm_control_physics(env, impl: str) -> None:
+  """Gives a Playground env's model :data:`DM_CONTROL_PHYSICS`, in place."""
+  opt = env.mj_model.opt
+  opt.iterations = DM_CONTROL_PHYSICS["iterations"]
+  opt.ls_iterations = DM_CONTROL_PHYSICS["ls_iterations"]
+  opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+  env._mjx_model = mjx.put_model(env.mj_model, impl=impl)  # pylint: disable=protected-access
+
+
 def _env_class(playground_name):
   def env_class(config):
+    if config.physics_options not in PHYSICS_OPTIONS:
+      raise ValueError(f"physics_options must be one of {PHYSICS_OPTIONS}, "
+                       f"got {config.physics_options!r}")
     env = dm_control_suite.load(playground_name, config=config)
     if type(env) is walker.PlanarWalker:
       # Playground builds it with its task's move speed; only the
       # observation changes, so the subclass adds no state of its own.
       env.__class__ = DmControlWalker
+    if config.physics_options == "dm_control":
+      set_dm_control_physics(env, config.impl)
     return env
   return env_class
 
 
 for _name, _playground in PLAYGROUND_NAMES.items():
   registry.register(_name, _env_class(_playground),
-                    _default_config(_playground), family="dmc")
+                    _default_config(_name, _playground), family="dmc")
