@@ -139,3 +139,38 @@ def test_meta_world_is_compared_on_success(tmp_path):
       ("button_press", pytest.approx(0.7))]
   assert side.metric_of("button-press") == "eval/success"
   assert side.metric_of("walker_walk") == "eval/episode_return"
+
+
+def _harness():
+  path = os.path.join(ROOT, "benchmarks", "official_learning", "harness.py")
+  spec = importlib.util.spec_from_file_location("official_harness", path)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module
+
+
+def test_a_cell_finished_at_fewer_steps_is_kept_aside_and_run_again(tmp_path):
+  import argparse
+  harness = _harness()
+  short, full = harness.protocol(steps=50_000), harness.protocol()
+  run_dir = tmp_path / "walker_walk" / "mrn" / "seed2"
+  run_dir.mkdir(parents=True)
+  harness.write_record(str(run_dir), dict(seed=2, finished=True, wall_s=9.0,
+                                          protocol=short))
+  args = argparse.Namespace(dry_run=False, sac_unsup_steps=None, threads=1)
+  # The same protocol: skipped, nothing moved or run.
+  record = harness.run_cell("/nonexistent-python", str(tmp_path), "walker_walk",
+                            "mrn", 2, str(tmp_path), short, args)
+  assert record["protocol"] == short and run_dir.is_dir()
+  # 100k asked where 50k finished: the 50k run is kept, the cell runs again
+  # (here a command that fails at once, so the new record says unfinished).
+  harness.run_cell("/bin/false", str(tmp_path), "walker_walk", "mrn", 2,
+                   str(tmp_path), full, args)
+  kept = tmp_path / "walker_walk" / "mrn" / "seed2.steps50000"
+  assert kept.is_dir()
+  assert harness.read_record(str(kept))["protocol"] == short
+  new = harness.read_record(str(run_dir))
+  assert new["protocol"] == full and not new["finished"]
+  # The kept run is not read as a second seed 2.
+  runs, _ = harness.collect(str(tmp_path))
+  assert [r["run_dir"] for r in runs] == [str(run_dir)]

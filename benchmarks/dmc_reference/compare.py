@@ -10,8 +10,9 @@ code's venv (``benchmarks/official_learning/setup.sh``) through
       on ours and on dm_control. Per step count, the median over resets of
       the largest |qpos| gap, and each side's mean reward per step. The
       dm_control side runs twice, with its own physics options and with
-      Playground's (``native.py --solver playground``); ``--ours_solver
-      dm_control`` gives ours dm_control's options instead.
+      Playground's (``native.py --physics playground``); ``--ours_physics
+      playground`` steps ours with Playground's options instead of
+      dm_control's (the task's ``physics_options``).
   python benchmarks/dmc_reference/compare.py transfer --task T --workdir RUN
       A run's deterministic SAC-family actor closed-loop for 1000 steps from
       the same reset states on both sides (and on dm_control with
@@ -40,8 +41,6 @@ import policy_export  # noqa: E402  pylint: disable=wrong-import-position
 NATIVE = os.path.join(HERE, "native.py")
 DEFAULT_VENV = os.path.join(ROOT, ".venv-official")
 TASKS = ("walker_walk", "cheetah_run")
-# MuJoCo's defaults, which dm_control's models keep.
-DM_CONTROL_SOLVER = {"iterations": 100, "ls_iterations": 50}
 
 
 def native_python(venv: str) -> str:
@@ -63,21 +62,13 @@ def run_native(venv, *args) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
-def our_env(task: str, resets: int, solver: str = "playground"):
-  """Our task, batched over ``resets`` with no auto-reset, jitted; with
-  ``solver='dm_control'`` its model takes dm_control's physics options."""
+def our_env(task: str, resets: int, physics: str = "dm_control"):
+  """Our task, batched over ``resets`` with no auto-reset, jitted, with
+  ``physics`` as its ``physics_options``."""
   import jax  # pylint: disable=import-outside-toplevel
-  import mujoco  # pylint: disable=import-outside-toplevel
-  from mujoco import mjx  # pylint: disable=import-outside-toplevel
   from mrn_jax.envs import registry, wrappers  # pylint: disable=import-outside-toplevel
-  config = registry.task_config(task)
+  config = registry.task_config(task, physics_options=physics)
   env = registry.get_spec(task).env_class(config)
-  if solver == "dm_control":
-    opt = env.mj_model.opt
-    for field, value in DM_CONTROL_SOLVER.items():
-      setattr(opt, field, value)
-    opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
-    env._mjx_model = mjx.put_model(env.mj_model, impl=config.impl)  # pylint: disable=protected-access
   batched = wrappers.VmapWrapper(
       env, resets, registry.lapack_safe_group_size(env, resets))
   return env, jax.jit(batched.reset), jax.jit(batched.step)
@@ -93,12 +84,12 @@ def reset_states(task, resets, seed):
 
 
 @functools.lru_cache(maxsize=None)
-def _set_state(task, resets, solver):
+def _set_state(task, resets, physics):
   """A jitted (states, qpos, qvel) -> the states at (qpos, qvel), forward-run,
   their observations recomputed."""
   import jax  # pylint: disable=import-outside-toplevel
   from mujoco import mjx  # pylint: disable=import-outside-toplevel
-  env, _, _ = our_env(task, resets, solver)
+  env, _, _ = our_env(task, resets, physics)
 
   def one(state, qpos, qvel):
     data = mjx.forward(env.mjx_model, state.data.replace(qpos=qpos, qvel=qvel))
@@ -107,13 +98,13 @@ def _set_state(task, resets, solver):
   return jax.jit(jax.vmap(one))
 
 
-def our_rollout(task, qpos, qvel, act, steps, solver="playground"):
+def our_rollout(task, qpos, qvel, act, steps, physics="dm_control"):
   """From the given states, ``act(t, obs batch) -> actions`` on ours: the
   qpos (R, T + 1, nq) and rewards (R, T)."""
   import jax  # pylint: disable=import-outside-toplevel
   import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
-  _, reset, step = our_env(task, len(qpos), solver)
-  state = _set_state(task, len(qpos), solver)(
+  _, reset, step = our_env(task, len(qpos), physics)
+  state = _set_state(task, len(qpos), physics)(
       reset(jax.random.PRNGKey(0)), jnp.asarray(qpos, jnp.float32),
       jnp.asarray(qvel, jnp.float32))
   positions, rewards = [np.asarray(state.data.qpos)], []
@@ -131,7 +122,8 @@ def _gap(a, b, steps):
           for t in steps if t < a.shape[1]}
 
 
-def replay_table(tasks, venv, resets, seed, steps, ours_solver, report=(1, 10, 50, 200)):
+def replay_table(tasks, venv, resets, seed, steps, ours_physics,
+                 report=(1, 10, 50, 200)):
   rows = []
   for task in tasks:
     qpos, qvel = reset_states(task, resets, seed)
@@ -139,21 +131,21 @@ def replay_table(tasks, venv, resets, seed, steps, ours_solver, report=(1, 10, 5
     actions = np.random.default_rng(seed).uniform(
         -1.0, 1.0, (resets, steps, env.action_size))
     ours_q, ours_r = our_rollout(task, qpos, qvel, lambda t, _: actions[:, t],
-                                 steps, ours_solver)
+                                 steps, ours_physics)
     with tempfile.TemporaryDirectory() as tmp:
       states = os.path.join(tmp, "states.npz")
       np.savez(states, qpos=qpos, qvel=qvel, actions=actions)
       sides = {solver: run_native(venv, "replay", task, states, "OUT",
-                                  "--solver", solver)
+                                  "--physics", solver)
                for solver in ("dm_control", "playground")}
     for solver, native in sides.items():
-      rows.append({"task": task, "ours_solver": ours_solver,
-                   "native_solver": solver, "resets": resets,
+      rows.append({"task": task, "ours_physics": ours_physics,
+                   "native_physics": solver, "resets": resets,
                    "qpos_gap": _gap(ours_q, native["qpos"], report),
                    "reward_ours": float(ours_r.mean()),
                    "reward_native": float(native["rewards"].mean())})
-    rows.append({"task": task, "ours_solver": "-",
-                 "native_solver": "dm_control vs playground", "resets": resets,
+    rows.append({"task": task, "ours_physics": "-",
+                 "native_physics": "dm_control vs playground", "resets": resets,
                  "qpos_gap": _gap(sides["playground"]["qpos"],
                                   sides["dm_control"]["qpos"], report),
                  "reward_ours": float("nan"),
@@ -168,30 +160,31 @@ def print_replay(rows):
         "reward/step dm_control |")
   print("|---" * (5 + len(steps)) + "|")
   for r in rows:
-    print(f"| {r['task']} | {r['ours_solver']} | {r['native_solver']} | "
+    print(f"| {r['task']} | {r['ours_physics']} | {r['native_physics']} | "
           + " | ".join(f"{r['qpos_gap'][t]:.3g}" for t in steps)
           + f" | {r['reward_ours']:.3f} | {r['reward_native']:.3f} |")
 
 
 def transfer_table(task, workdir, venv, resets, seed, seed_index, step,
-                   episode=1000):
+                   ours_physics, episode=1000):
   qpos, qvel = reset_states(task, resets, seed)
   rows = []
   with tempfile.TemporaryDirectory() as tmp:
     weights = os.path.join(tmp, "policy.npz")
     step = policy_export.save_actor(workdir, weights, seed_index, step)
     act = policy_export.numpy_policy(weights)
-    _, ours = our_rollout(task, qpos, qvel, lambda t, obs: act(obs), episode)
+    _, ours = our_rollout(task, qpos, qvel, lambda t, obs: act(obs), episode,
+                          ours_physics)
     states = os.path.join(tmp, "states.npz")
     np.savez(states, qpos=qpos, qvel=qvel)
     native = {solver: run_native(venv, "transfer", task, weights, states,
                                  "OUT", "--steps", str(episode),
-                                 "--solver", solver)["returns"]
+                                 "--physics", solver)["returns"]
               for solver in ("dm_control", "playground")}
   returns = {"ours": ours.sum(axis=1), **native}
   for side, values in returns.items():
     rows.append({"task": task, "workdir": workdir, "seed_index": seed_index,
-                 "step": step, "side": side, "resets": resets,
+                 "step": step, "side": side, "ours_physics": ours_physics, "resets": resets,
                  "mean": float(np.mean(values)), "std": float(np.std(values)),
                  "returns": [round(float(v), 1) for v in values]})
   return rows
@@ -217,8 +210,6 @@ def main(argv=None):
   rp.add_argument("--tasks", default=",".join(TASKS))
   rp.add_argument("--steps", type=int, default=200,
                   help="random-action steps per reset")
-  rp.add_argument("--ours_solver", choices=("playground", "dm_control"),
-                  default="playground")
   tr = sub.add_parser("transfer")
   tr.add_argument("--task", required=True, choices=TASKS)
   tr.add_argument("--workdir", required=True)
@@ -226,6 +217,9 @@ def main(argv=None):
   tr.add_argument("--step", type=int, default=None,
                   help="checkpoint step (default: the last)")
   for p in (rp, tr):
+    p.add_argument("--ours_physics", choices=("dm_control", "playground"),
+                   default="dm_control",
+                   help="our task's physics_options")
     p.add_argument("--venv", default=DEFAULT_VENV)
     p.add_argument("--resets", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
@@ -237,11 +231,12 @@ def main(argv=None):
     if unknown:
       parser.error(f"--tasks: {unknown} not in {list(TASKS)}")
     rows = replay_table(tasks, args.venv, args.resets, args.seed, args.steps,
-                        args.ours_solver)
+                        args.ours_physics)
     print_replay(rows)
   else:
     rows = transfer_table(args.task, args.workdir, args.venv, args.resets,
-                          args.seed, args.seed_index, args.step)
+                          args.seed, args.seed_index, args.step,
+                          args.ours_physics)
     print_transfer(rows)
   if args.out:
     with open(args.out, "w") as f:

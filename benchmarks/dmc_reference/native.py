@@ -2,16 +2,16 @@
 (``benchmarks/official_learning/setup.sh``: dm-control with its own MuJoCo),
 with NumPy and dm_control only.
 
-  python native.py replay TASK STATES.npz OUT.npz [--solver playground]
+  python native.py replay TASK STATES.npz OUT.npz [--physics playground]
       From each given state (``qpos``, ``qvel``: (R, nq), (R, nv)), the
       given actions open-loop (``actions``: (R, T, nu)); writes the
       observations (R, T + 1, obs), rewards (R, T) and qpos (R, T + 1, nq).
-  python native.py transfer TASK WEIGHTS.npz STATES.npz OUT.npz [--solver ...]
+  python native.py transfer TASK WEIGHTS.npz STATES.npz OUT.npz [--physics ...]
       From each given state, an exported actor (``policy_export.py``)
       closed-loop for ``--steps`` steps: writes ``returns`` (R,) and
       ``rewards`` (R, T).
 
-``--solver playground`` sets the physics options MuJoCo Playground's copy of
+``--physics playground`` sets the physics options MuJoCo Playground's copy of
 the task's model sets (its solver iterations and line-search iterations,
 and Euler damping off), so that a gap between the two simulators can be put
 down to those options or not. Observations are the suite's dict flattened in
@@ -33,10 +33,10 @@ PLAYGROUND_SOLVER = {
 }
 
 
-def load(task, solver):
+def load(task, physics):
   domain, _, name = task.partition("_")
   env = suite.load(domain, name, task_kwargs={"random": 0})
-  if solver == "playground":
+  if physics == "playground":
     opt = env.physics.model.opt
     for field, value in PLAYGROUND_SOLVER[domain].items():
       setattr(opt, field, value)
@@ -119,10 +119,10 @@ def main():
   tr.add_argument("out")
   tr.add_argument("--steps", type=int, default=1000)
   for p in (rp, tr):
-    p.add_argument("--solver", choices=("dm_control", "playground"),
+    p.add_argument("--physics", choices=("dm_control", "playground"),
                    default="dm_control")
   args = parser.parse_args()
-  env = load(args.task, args.solver)
+  env = load(args.task, args.physics)
   states = dict(np.load(args.states))
   if args.command == "replay":
     out = replay(env, states)

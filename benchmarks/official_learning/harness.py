@@ -29,8 +29,10 @@ Each run has its own directory
 ``OUT/<task>/<method>/seed<k>/`` (the official code's hydra work dir: its
 ``train.csv``, ``eval.csv``, ``tb/``, models), with the process's output in
 ``stdout.log`` and the harness's record in ``harness.json`` (command, start,
-end, wall time, exit code). A cell whose ``harness.json`` says it finished is
-skipped, so re-launching resumes at cell granularity. The official code
+end, wall time, exit code). A cell whose ``harness.json`` says it finished under the same protocol is
+skipped, so re-launching resumes at cell granularity; one that finished
+under another (e.g. ``--steps 50000`` where 100000 is asked now) is moved to
+``seed<k>.steps<n>`` and run again. The official code
 cannot resume inside a run (it saves its models only at the end, and its
 logger truncates ``eval.csv`` at start), so an unfinished cell's directory is
 cleared and the cell runs again from step 0.
@@ -82,6 +84,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -240,9 +243,19 @@ def run_cell(py, official_dir, task, method, seed, out, proto, args):
   run_dir = os.path.abspath(os.path.join(out, task, method, f"seed{seed}"))
   record = read_record(run_dir)
   if record and record.get("finished"):
-    print(f"[skip] {task} {method} seed {seed}: finished "
-          f"({record['wall_s']:.0f} s)")
-    return record
+    if record.get("protocol") == proto:
+      print(f"[skip] {task} {method} seed {seed}: finished "
+            f"({record['wall_s']:.0f} s)")
+      return record
+    # Finished under another protocol (e.g. fewer steps): kept beside the
+    # new run, which starts from step 0 (the official code cannot resume).
+    kept = f"{run_dir}.steps{record.get('protocol', {}).get('steps')}"
+    print(f"[keep] {task} {method} seed {seed}: finished under another "
+          f"protocol; {'to be ' if args.dry_run else ''}moved to {kept}")
+    if not args.dry_run:
+      if os.path.exists(kept):
+        shutil.rmtree(kept)
+      os.replace(run_dir, kept)
   cmd = [py, SCRIPTS[method]] + overrides(task, method, seed, run_dir, proto,
                                           args.sac_unsup_steps)
   if args.dry_run:
@@ -306,6 +319,8 @@ def collect(out):
       if not os.path.isdir(base):
         continue
       for name in sorted(os.listdir(base)):
+        if not re.fullmatch(r"seed\d+", name):  # e.g. a kept seed2.steps50000
+          continue
         run_dir = os.path.join(base, name)
         record = read_record(run_dir)
         if not record:
