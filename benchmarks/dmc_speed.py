@@ -3,7 +3,8 @@
 Usage::
 
   python benchmarks/dmc_speed.py [--tasks walker_run,hopper_hop] \
-      [--num_envs 64] [--boundaries_only] [--out dmc_speed.json]
+      [--num_envs 64] [--boundaries_only] [--physics_options both] \
+      [--out dmc_speed.json]
 
 For each task (default: every registered DM Control task), in order:
 
@@ -14,7 +15,9 @@ For each task (default: every registered DM Control task), in order:
    (``tests/test_envs.py``); this script runs it for all of them.
 2. env steps/s and compile time at ``--num_envs``
    (:func:`mrn_jax.envs.speed.steps_per_second`: a jitted 100-step scan of
-   random actions, timed on its second call).
+   random actions, timed on its second call). ``--physics_options both``
+   times each task under both of its physics options (``dm_control`` and
+   ``playground``, docs/configs.md) and gives their ratio.
 
 Prints a Markdown table; run it on an idle machine (one process, both
 cores). A task that fails its boundary check is reported and the script
@@ -62,6 +65,10 @@ def main(argv=None) -> int:
   parser.add_argument("--boundaries_only", action="store_true",
                       help="only the boundary checks (no timing: for a busy "
                       "machine)")
+  parser.add_argument("--physics_options", default="default",
+                      choices=("default", "dm_control", "playground", "both"),
+                      help="the tasks' physics options to time (default: "
+                      "each task's own)")
   parser.add_argument("--out", default="", help="write the rows as JSON here")
   args = parser.parse_args(argv)
   tasks = args.tasks.split(",") if args.tasks else dmc_tasks()
@@ -78,17 +85,38 @@ def main(argv=None) -> int:
     except AssertionError as e:
       row["boundaries"] = f"FAILED: {e}"
       failed.append(task)
-    if not args.boundaries_only:
-      row.update(speed.steps_per_second(task, args.num_envs))
+    choosable = "physics_options" in envs.task_config(task)  # not quadruped
+    if not args.boundaries_only and args.physics_options == "both" and choosable:
+      for physics in ("playground", "dm_control"):
+        timed = speed.steps_per_second(task, args.num_envs,
+                                       physics_options=physics)
+        row[f"env_steps_per_s_{physics}"] = timed["env_steps_per_s"]
+        row[f"compile_s_{physics}"] = timed["compile_s"]
+      row["env_steps_per_s"] = row["env_steps_per_s_dm_control"]
+      row["compile_s"] = row["compile_s_dm_control"]
+      row["playground_over_dm_control"] = round(
+          row["env_steps_per_s_playground"] / row["env_steps_per_s"], 2)
+    elif not args.boundaries_only:
+      overrides = ({} if args.physics_options in ("default", "both")
+                   or not choosable
+                   else {"physics_options": args.physics_options})
+      row.update(speed.steps_per_second(task, args.num_envs, **overrides))
     rows.append(row)
     print(f"[{i + 1}/{len(tasks)}] {json.dumps(row)}", flush=True)
+  both = args.physics_options == "both"
   print(f"\n| task | boundaries | env steps/s, {args.num_envs} envs | "
-        "compile (s) |\n|---|---|---|---|")
+        "compile (s) |" + (" Playground's options, steps/s | ratio |" if both
+                           else "") + "\n|---|---|---|---|"
+        + ("---|---|" if both else ""))
   for r in rows:
     timed = "env_steps_per_s" in r
     print(f"| {r['task']} | {r['boundaries']} | "
           + (f"{r['env_steps_per_s']:.0f} | {r['compile_s']:.0f} |" if timed
-             else "– | – |"))
+             else "– | – |")
+          + ((f" {r['env_steps_per_s_playground']:.0f} | "
+              f"{r['playground_over_dm_control']:.2f} |"
+              if "playground_over_dm_control" in r else " – | – |")
+             if both else ""))
   if args.out:
     with open(args.out, "w") as f:
       json.dump(rows, f, indent=1)

@@ -16,8 +16,9 @@ import mrn_jax.envs as envs
 STEPS = 100
 
 
-def steps_per_second(task: str, num_envs: int) -> dict:
-  env = envs.make(task, num_envs=num_envs)
+def steps_per_second(task: str, num_envs: int, **overrides) -> dict:
+  """``overrides``: fields of the task's config (e.g. ``physics_options``)."""
+  env = envs.make(task, num_envs=num_envs, **overrides)
   state = jax.jit(env.reset)(jax.random.PRNGKey(0))
 
   @jax.jit
