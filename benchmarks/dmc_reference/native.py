@@ -19,10 +19,16 @@ its key order, as the official code's ``dmc2gym`` does.
 """
 
 import argparse
+import os
+import sys
 
 import mujoco
 import numpy as np
 from dm_control import suite
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                "..", "metaworld_reference"))
+import policy_export  # noqa: E402  its NumPy forward pass imports no JAX
 
 # The physics options Playground's XML gives each task's model; dm_control's
 # models use MuJoCo's defaults (100 iterations, 50 line-search iterations,
@@ -74,27 +80,8 @@ def replay(env, states):
           "qpos": np.asarray(qpos)}
 
 
-def numpy_policy(path):
-  """``policy_export.numpy_policy``, repeated here: this venv has no JAX and
-  no project on its path."""
-  weights = np.load(path)
-  n = len([k for k in weights.files if k.startswith("w")])
-  layers = [(weights[f"w{i}"], weights[f"b{i}"]) for i in range(n)]
-  action_size = int(weights["action_size"])
-
-  def act(obs):
-    x = np.asarray(obs, np.float32)
-    for i, (w, b) in enumerate(layers):
-      x = x @ w + b
-      if i < n - 1:
-        x = np.maximum(x, 0.0)
-    return np.tanh(x[..., :action_size])
-
-  return act
-
-
 def transfer(env, weights, states, steps):
-  act = numpy_policy(weights)
+  act = policy_export.numpy_policy(weights)
   rewards = np.zeros((len(states["qpos"]), steps))
   for i in range(len(states["qpos"])):
     obs = set_state(env, states["qpos"][i], states["qvel"][i])
