@@ -15,9 +15,10 @@ made of (:class:`DmControlWalker`).
 Physics options (``config.physics_options``): Playground's copies of the
 models run MuJoCo's solver for a few iterations and turn implicit joint
 damping in the Euler step off. dm_control's walker and cheetah keep MuJoCo's
-defaults, and a policy trained on ours succeeds where it fails under
-Playground's options (benchmarks/dmc_reference, docs/results.md), so those
-tasks take dm_control's options: :data:`DM_CONTROL_PHYSICS`.
+defaults; with Playground's options our walker's step is 1.6e-3 away from
+dm_control's after one control step and the cheetah 0.11 after 200, with
+dm_control's 2e-7 and 7e-7 (benchmarks/dmc_reference, docs/results.md), so
+those tasks take dm_control's options: :data:`DM_CONTROL_PHYSICS`.
 """
 
 import jax
