@@ -3,9 +3,9 @@
 dm_control's walker.xml and cheetah.xml set only the time step, so their
 other physics options are MuJoCo's defaults (a fresh ``mujoco.MjOption``).
 Playground's copies run 2 and 4 solver iterations with implicit joint damping
-off; a SAC policy that walks on dm_control's walker falls on those options
-(docs/results.md). Here our MJX step of each task is checked against
-MuJoCo's own step of the same bodies with the default options.
+off, which moves a step away from dm_control's (docs/results.md). Here our
+MJX step of each task is checked against MuJoCo's own step of the same
+bodies with the default options.
 """
 
 import jax
