@@ -57,6 +57,27 @@ def boundary_check(task: str) -> float:
   return time.time() - start
 
 
+def _timed(task: str, num_envs: int, physics_options: str) -> dict:
+  """The task's speed under ``physics_options`` ('default': its own; 'both':
+  each of its two, with their ratio). Tasks without the field (quadruped)
+  are timed as they are."""
+  if "physics_options" not in envs.task_config(task) or physics_options == (
+      "default"):
+    return speed.steps_per_second(task, num_envs)
+  if physics_options != "both":
+    return speed.steps_per_second(task, num_envs,
+                                  physics_options=physics_options)
+  row = {}
+  for physics in ("playground", "dm_control"):
+    timed = speed.steps_per_second(task, num_envs, physics_options=physics)
+    row[f"env_steps_per_s_{physics}"] = timed["env_steps_per_s"]
+    row[f"compile_s_{physics}"] = timed["compile_s"]
+    row.update(timed)  # dm_control's, timed last, as the row's own
+  row["playground_over_dm_control"] = round(
+      row["env_steps_per_s_playground"] / row["env_steps_per_s"], 2)
+  return row
+
+
 def main(argv=None) -> int:
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--tasks", default="",
@@ -85,22 +106,8 @@ def main(argv=None) -> int:
     except AssertionError as e:
       row["boundaries"] = f"FAILED: {e}"
       failed.append(task)
-    choosable = "physics_options" in envs.task_config(task)  # not quadruped
-    if not args.boundaries_only and args.physics_options == "both" and choosable:
-      for physics in ("playground", "dm_control"):
-        timed = speed.steps_per_second(task, args.num_envs,
-                                       physics_options=physics)
-        row[f"env_steps_per_s_{physics}"] = timed["env_steps_per_s"]
-        row[f"compile_s_{physics}"] = timed["compile_s"]
-      row["env_steps_per_s"] = row["env_steps_per_s_dm_control"]
-      row["compile_s"] = row["compile_s_dm_control"]
-      row["playground_over_dm_control"] = round(
-          row["env_steps_per_s_playground"] / row["env_steps_per_s"], 2)
-    elif not args.boundaries_only:
-      overrides = ({} if args.physics_options in ("default", "both")
-                   or not choosable
-                   else {"physics_options": args.physics_options})
-      row.update(speed.steps_per_second(task, args.num_envs, **overrides))
+    if not args.boundaries_only:
+      row.update(_timed(task, args.num_envs, args.physics_options))
     rows.append(row)
     print(f"[{i + 1}/{len(tasks)}] {json.dumps(row)}", flush=True)
   both = args.physics_options == "both"

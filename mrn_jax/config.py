@@ -124,10 +124,10 @@ def validate(config) -> None:
     raise ConfigError(f"config.env_overrides: {e}") from None
   if "physics_options" in task_config:
     from mrn_jax.envs import dmc  # pylint: disable=import-outside-toplevel
-    _check(task_config.physics_options in dmc.PHYSICS_OPTIONS,
-           "env_overrides.physics_options",
-           f"{task_config.physics_options!r} is not one of "
-           f"{', '.join(dmc.PHYSICS_OPTIONS)}")
+    try:
+      dmc.check_physics_options(task_config.physics_options)
+    except ValueError as e:
+      raise ConfigError(f"config.env_overrides.physics_options: {e}") from None
   if "num_seeds" in config:
     _positive_int(config, "num_seeds")
   if "num_devices" in config:

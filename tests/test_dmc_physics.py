@@ -62,3 +62,16 @@ def test_playground_physics_options_stay_available(name):
   env = envs.make(name, physics_options="playground").unwrapped
   assert env.mjx_model.opt.iterations < 10
   assert env.mjx_model.opt.disableflags & mjx.DisableBit.EULERDAMP
+
+
+def test_an_unknown_physics_option_fails_naming_the_field():
+  from experiments.configs import sac
+  from mrn_jax import config as config_lib
+  with pytest.raises(ValueError, match="physics_options must be one of"):
+    envs.make("walker_walk", physics_options="mjx")
+  config = sac.get_config("cheetah_run_cpu")
+  config.env_overrides = {"physics_options": "mjx"}
+  with pytest.raises(config_lib.ConfigError,
+                     match=r"config\.env_overrides\.physics_options: "
+                     r"physics_options must be one of dm_control, playground"):
+    config_lib.validate(config)

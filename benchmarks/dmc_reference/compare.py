@@ -41,6 +41,9 @@ import policy_export  # noqa: E402  pylint: disable=wrong-import-position
 NATIVE = os.path.join(HERE, "native.py")
 DEFAULT_VENV = os.path.join(ROOT, ".venv-official")
 TASKS = ("walker_walk", "cheetah_run")
+# The dm_control side's physics options (native.py --physics): its own, and
+# those of Playground's copy of the model.
+NATIVE_PHYSICS = ("dm_control", "playground")
 
 
 def native_python(venv: str) -> str:
@@ -135,12 +138,12 @@ def replay_table(tasks, venv, resets, seed, steps, ours_physics,
     with tempfile.TemporaryDirectory() as tmp:
       states = os.path.join(tmp, "states.npz")
       np.savez(states, qpos=qpos, qvel=qvel, actions=actions)
-      sides = {solver: run_native(venv, "replay", task, states, "OUT",
-                                  "--physics", solver)
-               for solver in ("dm_control", "playground")}
-    for solver, native in sides.items():
+      sides = {physics: run_native(venv, "replay", task, states, "OUT",
+                                   "--physics", physics)
+               for physics in NATIVE_PHYSICS}
+    for physics, native in sides.items():
       rows.append({"task": task, "ours_physics": ours_physics,
-                   "native_physics": solver, "resets": resets,
+                   "native_physics": physics, "resets": resets,
                    "qpos_gap": _gap(ours_q, native["qpos"], report),
                    "reward_ours": float(ours_r.mean()),
                    "reward_native": float(native["rewards"].mean())})
@@ -177,14 +180,15 @@ def transfer_table(task, workdir, venv, resets, seed, seed_index, step,
                           ours_physics)
     states = os.path.join(tmp, "states.npz")
     np.savez(states, qpos=qpos, qvel=qvel)
-    native = {solver: run_native(venv, "transfer", task, weights, states,
-                                 "OUT", "--steps", str(episode),
-                                 "--physics", solver)["returns"]
-              for solver in ("dm_control", "playground")}
+    native = {physics: run_native(venv, "transfer", task, weights, states,
+                                  "OUT", "--steps", str(episode),
+                                  "--physics", physics)["returns"]
+              for physics in NATIVE_PHYSICS}
   returns = {"ours": ours.sum(axis=1), **native}
   for side, values in returns.items():
     rows.append({"task": task, "workdir": workdir, "seed_index": seed_index,
-                 "step": step, "side": side, "ours_physics": ours_physics, "resets": resets,
+                 "step": step, "side": side, "ours_physics": ours_physics,
+                 "resets": resets,
                  "mean": float(np.mean(values)), "std": float(np.std(values)),
                  "returns": [round(float(v), 1) for v in values]})
   return rows
@@ -217,7 +221,7 @@ def main(argv=None):
   tr.add_argument("--step", type=int, default=None,
                   help="checkpoint step (default: the last)")
   for p in (rp, tr):
-    p.add_argument("--ours_physics", choices=("dm_control", "playground"),
+    p.add_argument("--ours_physics", choices=NATIVE_PHYSICS,
                    default="dm_control",
                    help="our task's physics_options")
     p.add_argument("--venv", default=DEFAULT_VENV)

@@ -75,9 +75,9 @@ PLAYGROUND_NAMES = {
 
 
 # What dm_control's models keep (MuJoCo's defaults): the solver's iterations
-# and line-search iterations, and implicit joint damping in the Euler step.
-DM_CONTROL_PHYSICS = {"iterations": 100, "ls_iterations": 50,
-                      "euler_damping": True}
+# and line-search iterations (fields of ``MjOption``); implicit joint damping
+# in the Euler step stays on as well (:func:`set_dm_control_physics`).
+DM_CONTROL_PHYSICS = {"iterations": 100, "ls_iterations": 50}
 # Tasks that step with DM_CONTROL_PHYSICS by default; the others keep the
 # options of Playground's model, whose effect was not measured against
 # dm_control.
@@ -101,20 +101,26 @@ def _default_config(name, playground_name):
   return default_config
 
 
+def check_physics_options(value) -> None:
+  """Raises ``ValueError`` unless ``value`` is one of :data:`PHYSICS_OPTIONS`."""
+  if value not in PHYSICS_OPTIONS:
+    raise ValueError(f"physics_options must be one of "
+                     f"{', '.join(PHYSICS_OPTIONS)}, got {value!r}")
+
+
 def set_dm_control_physics(env, impl: str) -> None:
-  """Gives a Playground env's model :data:`DM_CONTROL_PHYSICS`, in place."""
+  """Gives a Playground env's model :data:`DM_CONTROL_PHYSICS` and Euler
+  damping, in place."""
   opt = env.mj_model.opt
-  opt.iterations = DM_CONTROL_PHYSICS["iterations"]
-  opt.ls_iterations = DM_CONTROL_PHYSICS["ls_iterations"]
+  for field, value in DM_CONTROL_PHYSICS.items():
+    setattr(opt, field, value)
   opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
   env._mjx_model = mjx.put_model(env.mj_model, impl=impl)  # pylint: disable=protected-access
 
 
 def _env_class(playground_name):
   def env_class(config):
-    if config.physics_options not in PHYSICS_OPTIONS:
-      raise ValueError(f"physics_options must be one of {PHYSICS_OPTIONS}, "
-                       f"got {config.physics_options!r}")
+    check_physics_options(config.physics_options)
     env = dm_control_suite.load(playground_name, config=config)
     if type(env) is walker.PlanarWalker:
       # Playground builds it with its task's move speed; only the
