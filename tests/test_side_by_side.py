@@ -73,12 +73,13 @@ def _our_cell(root, algo, task, values, walls):
         w.writerow([step, 3 + seed, series[i], walls[i]])
 
 
-def _official_run(out, task, method, seed, returns, wall_s, finished=True):
+def _official_run(out, task, method, seed, returns, wall_s, finished=True,
+                  steps=100_000):
   d = out / task / method / f"seed{seed}"
   d.mkdir(parents=True)
   (d / "harness.json").write_text(json.dumps(dict(
       seed=seed, finished=finished, wall_s=wall_s,
-      protocol=dict(steps=100_000))))
+      protocol=dict(steps=steps))))
   with open(d / "eval.csv", "w", newline="") as f:
     w = csv.writer(f)
     w.writerow(["step", "episode", "episode_reward", "true_episode_reward"])
@@ -93,6 +94,10 @@ def test_the_report_compares_each_step_and_adds_up_wall_times(tmp_path):
             [[10, 195, 300], [20, 205, 280], [30, 200, 290]], [60, 500, 700])
   _official_run(official, "walker_walk", "pebble", 1, [15, 200, 300], 3000)
   _official_run(official, "walker_walk", "pebble", 2, [25, 220, 500], 3600)
+  # A run of a shorter protocol: its values count, its wall time does not
+  # (a 50k run's time beside 100k runs' is no run's time).
+  _official_run(official, "walker_walk", "pebble", 3, [20, 200], 1000,
+                steps=50_000)
   _official_run(official, "walker_walk", "mrn", 1, [5, 50, 80], 4000,
                 finished=False)
   # mrn-reproduce's report beside the cells, as it writes it.
@@ -104,25 +109,29 @@ def test_the_report_compares_each_step_and_adds_up_wall_times(tmp_path):
   assert sorted(by) == [("mrn", 20_000), ("mrn", 50_000),
                         ("pebble", 20_000), ("pebble", 50_000)]
   r = by["pebble", 20_000]
-  assert (r["ours_n"], r["official_n"]) == (3, 2)
+  assert (r["ours_n"], r["official_n"]) == (3, 3)
   assert r["ours_mean"] == pytest.approx(200)
   assert r["ours_std"] == pytest.approx(math.sqrt(50 / 3))  # ddof 0
-  assert (r["official_mean"], r["official_std"]) == (210, 10)
+  assert r["official_mean"] == pytest.approx(620 / 3)
+  assert r["official_std"] == pytest.approx(math.sqrt(800 / 9))
   assert r["welch_p"] == pytest.approx(
-      stats.welch([195, 205, 200], [200, 220]).p)
-  assert r["meets"] is True  # 200 >= 210 - 10
+      stats.welch([195, 205, 200], [200, 220, 200]).p)
+  assert r["meets"] is True  # 200 >= 206.7 - 9.4
   # 290 < 400 - 100 (the official std with ddof 0; with ddof 1 it would be
   # 141 and 290 would pass).
   assert by["pebble", 50_000]["meets"] is False
   # One process trained the 3 seeds: its wall time is one seed's rows'.
   assert r["ours_wall_s"] == 1260 and r["ours_seeds_per_run"] == 3
-  assert r["official_wall_s"] == 3300
+  assert r["ours_wall_steps"] == 50_000
+  assert r["official_wall_s"] == 3300  # seeds 1 and 2; seed 3 ran to 50k
+  assert r["official_wall_steps"] == 100_000
   m = by["mrn", 50_000]
   assert m["ours_n"] == 0 and m["meets"] is None
   assert m["official_wall_s"] is None  # unfinished: no wall time
   text = side.markdown(rows)
-  assert ("| walker_walk | pebble | 20k | 200 ± 4 (3) | 210 ± 10 (2) | "
-          in text) and "**no**" in text and "21 min (3)" in text
+  assert ("| walker_walk | pebble | 20k | 200 ± 4 (3) | 207 ± 9 (3) | "
+          in text) and "**no**" in text
+  assert "| 21 min (3, 50k) | 55 min (100k) |" in text
   path = str(tmp_path / "walker_walk.png")
   side.plot_task("walker_walk", side.our_runs(str(ours)),
                  side.official_runs(str(official)), path)

@@ -15,9 +15,11 @@ For each task, method and step of ``--steps``, the table gives each side's
 mean ± std over its seeds (std with ddof 0, as every table of the project),
 the p-value of Welch's t-test between the sides, whether ours meets the
 acceptance rule (our mean ≥ the official mean − one official std; "—" with
-fewer than 2 official seeds) and the wall time of a run on each side: ours
-the sum of the run's ``time/wall_s`` column (one process trains all of a
-cell's seeds), the official one ``harness.json``'s (one process a seed).
+fewer than 2 official seeds) and the wall time of a run on each side, with
+the env steps it covers: ours the sum of the run's ``time/wall_s`` column
+(one process trains all of a cell's seeds), the official one
+``harness.json``'s (one process a seed), the mean over the finished runs
+of the longest protocol (a run kept from a shorter protocol is left out).
 Each figure draws ours solid and the official code's dashed, mean ± std.
 """
 
@@ -54,9 +56,10 @@ def metric_of(task: str) -> str:
   return "eval/success" if is_metaworld(task) else "eval/episode_return"
 
 
-def _wall_s(workdir: str) -> float | None:
-  """A run's wall time: the sum of its first seed's ``time/wall_s``."""
-  total, seed = 0.0, None
+def _wall_s(workdir: str) -> tuple[float, int] | None:
+  """A run's wall time, the sum of its first seed's ``time/wall_s``, and the
+  last step it covers."""
+  total, seed, step = 0.0, None, 0
   with open(os.path.join(workdir, "metrics.csv")) as f:
     for row in csv.DictReader(f):
       seed = row.get("seed", "") if seed is None else seed
@@ -64,7 +67,8 @@ def _wall_s(workdir: str) -> float | None:
         if not row.get("time/wall_s"):
           return None  # a run from before the column existed
         total += float(row["time/wall_s"])
-  return total
+        step = max(step, int(float(row["step"])))
+  return total, step
 
 
 def our_runs(root: str) -> dict:
@@ -102,7 +106,8 @@ def official_runs(out: str) -> dict:
     entry["curves"][run["seed"]] = (
         np.array([e["step"] for e in rows]),
         np.array([e[field] for e in rows], dtype=np.float64))
-    entry["wall_s"].append(run["wall_s"] if run["finished"] else None)
+    entry["wall_s"].append((run["wall_s"], run["steps"]) if run["finished"]
+                           else None)
   return result
 
 
@@ -115,9 +120,14 @@ def values_at(entry: dict | None, step: int) -> np.ndarray:
                    if step in list(s)], dtype=np.float64)
 
 
-def _mean_wall(entry: dict | None) -> float | None:
+def _mean_wall(entry: dict | None) -> tuple[float | None, int | None]:
+  """The mean wall time of an entry's runs that cover the most env steps,
+  and those steps."""
   walls = [w for w in (entry or {}).get("wall_s", []) if w is not None]
-  return float(np.mean(walls)) if walls else None
+  if not walls:
+    return None, None
+  steps = max(s for _, s in walls)
+  return float(np.mean([w for w, s in walls if s == steps])), steps
 
 
 def table(ours: dict, official: dict, steps=STEPS) -> list[dict]:
@@ -128,6 +138,7 @@ def table(ours: dict, official: dict, steps=STEPS) -> list[dict]:
                                if k[1] in METHODS else len(METHODS), k[1]))
   for key in keys:
     a, b = ours.get(key), official.get(key)
+    ours_wall, official_wall = _mean_wall(a), _mean_wall(b)
     for step in steps:
       x, y = values_at(a, step), values_at(b, step)
       if not x.size and not y.size:
@@ -140,9 +151,10 @@ def table(ours: dict, official: dict, steps=STEPS) -> list[dict]:
           ours_n=int(x.size), ours_mean=_mean(x), ours_std=_std(x),
           official_n=int(y.size), official_mean=_mean(y),
           official_std=_std(y), welch_p=test.p, meets=meets,
-          ours_wall_s=_mean_wall(a),
+          ours_wall_s=ours_wall[0], ours_wall_steps=ours_wall[1],
           ours_seeds_per_run=(a or {}).get("seeds_per_run"),
-          official_wall_s=_mean_wall(b)))
+          official_wall_s=official_wall[0],
+          official_wall_steps=official_wall[1]))
   return rows
 
 
@@ -161,16 +173,18 @@ def _cell(mean, std, n, fmt):
 def markdown(rows: list[dict]) -> str:
   lines = ["| task | method | step | ours (seeds) | official (seeds) | "
            "Welch p | ours ≥ official − std | wall per run, ours "
-           "(seeds in it) | official (1 seed) |",
+           "(seeds in it, to step) | official (1 seed, to step) |",
            "|---|---|---|---|---|---|---|---|---|"]
   for r in rows:
     fmt = ".2f" if is_metaworld(r["task"]) else ".0f"
     p = "—" if math.isnan(r["welch_p"]) else f"{r['welch_p']:.2g}"
     meets = {None: "—", True: "yes", False: "**no**"}[r["meets"]]
     ours_wall = ("—" if r["ours_wall_s"] is None else
-                 f"{r['ours_wall_s'] / 60:.0f} min ({r['ours_seeds_per_run']})")
+                 f"{r['ours_wall_s'] / 60:.0f} min "
+                 f"({r['ours_seeds_per_run']}, {r['ours_wall_steps'] // 1000}k)")
     official_wall = ("—" if r["official_wall_s"] is None else
-                     f"{r['official_wall_s'] / 60:.0f} min")
+                     f"{r['official_wall_s'] / 60:.0f} min "
+                     f"({r['official_wall_steps'] // 1000}k)")
     lines.append(
         f"| {r['task']} | {r['method']} | {r['step'] // 1000}k | "
         f"{_cell(r['ours_mean'], r['ours_std'], r['ours_n'], fmt)} | "
