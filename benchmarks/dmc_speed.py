@@ -61,8 +61,8 @@ def _timed(task: str, num_envs: int, physics_options: str) -> dict:
   """The task's speed under ``physics_options`` ('default': its own; 'both':
   each of its two, with their ratio). Tasks without the field (quadruped)
   are timed as they are."""
-  if "physics_options" not in envs.task_config(task) or physics_options == (
-      "default"):
+  choosable = "physics_options" in envs.task_config(task)  # not quadruped
+  if not choosable or physics_options == "default":
     return speed.steps_per_second(task, num_envs)
   if physics_options != "both":
     return speed.steps_per_second(task, num_envs,
@@ -72,7 +72,7 @@ def _timed(task: str, num_envs: int, physics_options: str) -> dict:
     timed = speed.steps_per_second(task, num_envs, physics_options=physics)
     row[f"env_steps_per_s_{physics}"] = timed["env_steps_per_s"]
     row[f"compile_s_{physics}"] = timed["compile_s"]
-    row.update(timed)  # dm_control's, timed last, as the row's own
+  row.update(timed)  # dm_control's, timed last, as the row's own
   row["playground_over_dm_control"] = round(
       row["env_steps_per_s_playground"] / row["env_steps_per_s"], 2)
   return row

@@ -37,13 +37,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, os.path.join(HERE, "..", "metaworld_reference"))
 import policy_export  # noqa: E402  pylint: disable=wrong-import-position
+# Our tasks' physics options; native.py --physics takes the same names for the
+# dm_control side (its own options, and those of Playground's copy).
+from mrn_jax.envs.dmc import PHYSICS_OPTIONS  # noqa: E402  pylint: disable=wrong-import-position
 
 NATIVE = os.path.join(HERE, "native.py")
 DEFAULT_VENV = os.path.join(ROOT, ".venv-official")
 TASKS = ("walker_walk", "cheetah_run")
-# The dm_control side's physics options (native.py --physics): its own, and
-# those of Playground's copy of the model.
-NATIVE_PHYSICS = ("dm_control", "playground")
 
 
 def native_python(venv: str) -> str:
@@ -140,7 +140,7 @@ def replay_table(tasks, venv, resets, seed, steps, ours_physics,
       np.savez(states, qpos=qpos, qvel=qvel, actions=actions)
       sides = {physics: run_native(venv, "replay", task, states, "OUT",
                                    "--physics", physics)
-               for physics in NATIVE_PHYSICS}
+               for physics in PHYSICS_OPTIONS}
     for physics, native in sides.items():
       rows.append({"task": task, "ours_physics": ours_physics,
                    "native_physics": physics, "resets": resets,
@@ -183,7 +183,7 @@ def transfer_table(task, workdir, venv, resets, seed, seed_index, step,
     native = {physics: run_native(venv, "transfer", task, weights, states,
                                   "OUT", "--steps", str(episode),
                                   "--physics", physics)["returns"]
-              for physics in NATIVE_PHYSICS}
+              for physics in PHYSICS_OPTIONS}
   returns = {"ours": ours.sum(axis=1), **native}
   for side, values in returns.items():
     rows.append({"task": task, "workdir": workdir, "seed_index": seed_index,
@@ -221,7 +221,7 @@ def main(argv=None):
   tr.add_argument("--step", type=int, default=None,
                   help="checkpoint step (default: the last)")
   for p in (rp, tr):
-    p.add_argument("--ours_physics", choices=NATIVE_PHYSICS,
+    p.add_argument("--ours_physics", choices=PHYSICS_OPTIONS,
                    default="dm_control",
                    help="our task's physics_options")
     p.add_argument("--venv", default=DEFAULT_VENV)
